@@ -1,0 +1,100 @@
+"""Builders turn a dataset's ``config.yaml`` into rows, one shard at a time.
+
+The build pipeline (`dynfm.data.build`) owns everything that is the same for every dataset —
+trajectory ids, Parquet files, splits, fraction subsets, statistics, the manifest, resuming —
+so a builder only answers two questions: which shards are there (and which split each belongs
+to), and what rows does one shard hold. ``build_shard`` must be a pure function of its inputs:
+the same config and seed give the same rows, whichever process or machine runs it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+SPLITS = ("train", "val", "test")
+
+
+@dataclass
+class ShardSpec:
+    """One unit of work: ``n`` rows (None for recordings) of ``split``, from ``seed``."""
+
+    split: str
+    index: int
+    seed: int
+    n: int | None = None
+    payload: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        return f"{self.split}-{self.index:05d}"
+
+
+@dataclass
+class ShardData:
+    """The rows of one shard. ``columns`` holds the extra Parquet columns by name."""
+
+    x: np.ndarray  # [n, L, d_x] float32
+    u: np.ndarray  # [n, L, d_u] float32
+    dt: np.ndarray  # [n] float32
+    params: list[str]  # JSON strings
+    columns: dict[str, Any] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+@dataclass
+class BuildContext:
+    """What a builder may use besides its config: the cache, the mirror, a progress callback."""
+
+    cache_dir: Path
+    mirror: Path | None = None
+    progress: Callable[[int], None] | None = None
+    offline: bool = False
+
+    def fetch(self, url: str, sha256: str) -> Path:
+        """A local, checksum-verified copy of an upstream file (mirror first, then download)."""
+        from dynfm.data import download
+
+        return download.fetch(url, sha256, cache_dir=self.cache_dir, mirror=self.mirror, offline=self.offline)
+
+
+class Builder(Protocol):
+    def plan(self, cfg: dict[str, Any], ctx: BuildContext) -> list[ShardSpec]: ...
+
+    def build_shard(self, cfg: dict[str, Any], spec: ShardSpec, ctx: BuildContext) -> ShardData: ...
+
+
+_BUILDERS: dict[str, type] = {}
+# builder name -> module that registers it (imported on first use)
+_MODULES = {
+    "rkhs": "dynfm.data.builders.rkhs",
+    "cartpole-sim": "dynfm.data.builders.cartpole_sim",
+    "furuta-qube": "dynfm.data.builders.furuta_qube",
+    "cartpole-hw": "dynfm.data.builders.cartpole_hw",
+    "cartpole-ip02": "dynfm.data.builders.cartpole_ip02",
+    "recordings": "dynfm.data.builders.recordings",
+}
+
+
+def register_builder(name: str) -> Callable[[type], type]:
+    def deco(cls: type) -> type:
+        _BUILDERS[name] = cls
+        return cls
+
+    return deco
+
+
+def get_builder(name: str) -> Builder:
+    if name not in _BUILDERS and name in _MODULES:
+        importlib.import_module(_MODULES[name])
+    if name not in _BUILDERS:
+        raise KeyError(f"unknown builder {name!r}; known: {sorted(set(_BUILDERS) | set(_MODULES))}")
+    return _BUILDERS[name]()

@@ -1,0 +1,56 @@
+"""The `Predictor` interface every model implements (DESIGN.md, "Model interface").
+
+A predictor is given the context states ``x[0:c]``, the context actions ``u[0:c]`` and the future
+actions ``u[c:c+m]`` and returns the ``m`` future states. It never sees a test state after the
+context. Two optional hooks let the harness treat special models fairly:
+
+* ``applies_to(meta) -> bool``: the dataset card metadata of a dataset; a model that returns
+  False there (e.g. the oracle on a real rig, which has no simulator) is recorded as
+  ``not_applicable`` instead of failing.
+* ``needs_params = True``: the harness passes ``params=[json str per window]`` to ``predict`` —
+  only the oracle uses it, and its submission is flagged as reference, not as a competitor.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from dynfm.data.trajectory import TrajectorySet
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    name: str
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None: ...
+
+    def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray: ...
+
+
+def check_predict_inputs(
+    x_ctx: Any, u_ctx: Any, u_future: Any, *, max_dx: int | None = None, max_du: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate the three ``predict`` arrays; raise ``ValueError`` saying what was expected."""
+    arrays = []
+    for name, a in (("x_ctx", x_ctx), ("u_ctx", u_ctx), ("u_future", u_future)):
+        a = np.asarray(a)
+        if a.ndim != 3:
+            raise ValueError(f"predict: {name} must be a 3-d array [B, T, d], got shape {a.shape}")
+        if not np.issubdtype(a.dtype, np.floating):
+            raise ValueError(f"predict: {name} must be a float array, got dtype {a.dtype}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"predict: {name} contains NaN or inf")
+        arrays.append(a.astype(np.float32, copy=False))
+    x, u, uf = arrays
+    if u.shape[:2] != x.shape[:2]:
+        raise ValueError(f"predict: u_ctx must be [B={x.shape[0]}, c={x.shape[1]}, d_u], got {u.shape}")
+    if uf.shape[0] != x.shape[0] or uf.shape[2] != u.shape[2]:
+        raise ValueError(f"predict: u_future must be [B={x.shape[0]}, m, d_u={u.shape[2]}], got {uf.shape}")
+    if max_dx is not None and x.shape[2] > max_dx:
+        raise ValueError(f"predict: d_x = {x.shape[2]} exceeds this model's maximum d_x = {max_dx}")
+    if max_du is not None and u.shape[2] > max_du:
+        raise ValueError(f"predict: d_u = {u.shape[2]} exceeds this model's maximum d_u = {max_du}")
+    return x, u, uf
