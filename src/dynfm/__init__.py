@@ -1,2 +1,30 @@
-"""dynfm."""
+"""dynfm: datasets and a benchmark suite for foundation models of dynamical systems.
+
+``dynfm.load_dataset("cartpole-random-pink@v1", split="train")`` returns a `TrajectorySet`;
+``dynfm.models.get("lr")`` a built-in `Predictor`. See README.md and docs/ARCHITECTURE.md.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+__all__ = ["TrajectorySet", "load_dataset", "__version__"]
+
+if TYPE_CHECKING:
+    from dynfm.data.trajectory import TrajectorySet
+
+
+def load_dataset(*args: Any, **kwargs: Any):
+    """See `dynfm.data.api.load_dataset`."""
+    from dynfm.data.api import load_dataset as _load
+
+    return _load(*args, **kwargs)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "TrajectorySet":
+        from dynfm.data.trajectory import TrajectorySet
+
+        return TrajectorySet
+    raise AttributeError(name)

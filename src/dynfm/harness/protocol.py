@@ -1,0 +1,280 @@
+"""Benchmark protocols: ``benchmark/<profile>.yaml`` loaded, validated and hashed.
+
+A protocol fixes everything that makes two scores comparable: the datasets (pinned to a
+version, optionally a build preset), the data fractions and repeats, the window sizes ``c`` and
+``m``, each model's training budget (keyword arguments given to the model) and the harness
+timeouts. Its hash — sha256 of the validated protocol as canonical JSON, so comments and key
+order do not matter but every number does — goes into every results record; the leaderboard
+refuses to compare records of different hashes.
+
+File format (every field is checked; an error names the file and the field)::
+
+    name: smoke                   # [a-z0-9_-]+, the profile name used on the command line
+    description: CI, a couple of minutes
+    c: 32                         # context steps
+    m: 32                         # horizon steps
+    fractions: [0.02, 1.0]        # data fractions for models that train (> 0, <= 1)
+    repeats: 2                    # repeat r: training subset r of the manifest and seed seed + r
+    zero_shot_repeats: 1          # zero-shot models run at fraction 0; repeats only change the seed
+    seed: 0
+    batch_size: 1024              # test windows per predict call
+    example_window: 0             # test window whose trajectory is stored for plots (repeat 0)
+    timeouts: {fit_s: 600, predict_s: 300}
+    datasets:
+      - id: cartpole-fixed-zero@v1
+        preset: small             # optional build preset of the dataset
+        fractions: [0.02, 1.0]    # optional override; [] = zero-shot models only
+        max_test_windows: 500     # optional: the first N test windows only
+    budgets:                      # per model name: kwargs passed to the model's constructor
+      fnn: {max_epochs: 5, max_seconds: 30}
+      "*": {}                     # any other model
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
+DATASET_RE = re.compile(r"^[a-z0-9][a-z0-9-]*@v[0-9]+$")
+TOP_FIELDS = {
+    "name", "description", "c", "m", "fractions", "repeats", "zero_shot_repeats", "seed",
+    "batch_size", "example_window", "timeouts", "datasets", "budgets",
+}
+DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows"}
+TIMEOUT_FIELDS = {"fit_s", "predict_s"}
+
+
+class ProtocolError(ValueError):
+    """A protocol file that breaks the format; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class DatasetEntry:
+    """One dataset of a protocol."""
+
+    id: str
+    preset: str | None
+    fractions: tuple[float, ...]
+    max_test_windows: int | None
+
+    @property
+    def key(self) -> str:
+        """How the dataset is named in records: ``id@vN`` (``+preset`` when built from a preset)."""
+        return self.id if not self.preset else f"{self.id}+{self.preset}"
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A validated protocol; `sha256` identifies it in results."""
+
+    name: str
+    description: str
+    c: int
+    m: int
+    fractions: tuple[float, ...]
+    repeats: int
+    zero_shot_repeats: int
+    seed: int
+    batch_size: int
+    example_window: int
+    fit_timeout_s: float
+    predict_timeout_s: float
+    datasets: tuple[DatasetEntry, ...]
+    budgets: dict[str, dict[str, Any]] = field(hash=False)
+    sha256: str = ""
+    path: str = ""
+
+    def dataset(self, key: str) -> DatasetEntry:
+        for d in self.datasets:
+            if key in (d.key, d.id):
+                return d
+        raise KeyError(f"protocol {self.name}: no dataset {key!r}; it has {[d.key for d in self.datasets]}")
+
+    def budget(self, model: str) -> dict[str, Any]:
+        """Training budget (constructor kwargs) of a model: its own entry, else ``"*"``."""
+        return dict(self.budgets.get(model, self.budgets.get("*", {})))
+
+    def cells(self, zero_shot: bool, datasets: list[str] | None = None) -> list[tuple[DatasetEntry, float, int]]:
+        """The (dataset, fraction, repeat) matrix of one model, in a stable order.
+
+        A zero-shot model runs at fraction 0 on every dataset (``zero_shot_repeats`` times);
+        a model that trains runs at each fraction of the dataset, ``repeats`` times.
+        """
+        out = []
+        for d in self.datasets:
+            if datasets and d.key not in datasets and d.id not in datasets and d.id.split("@")[0] not in datasets:
+                continue
+            if zero_shot:
+                out += [(d, 0.0, r) for r in range(self.zero_shot_repeats)]
+            else:
+                out += [(d, f, r) for f in d.fractions for r in range(self.repeats)]
+        return out
+
+
+def _err(where: str, fld: str, msg: str) -> ProtocolError:
+    return ProtocolError(f"{where}: field '{fld}': {msg}")
+
+
+def _int(raw: dict, key: str, where: str, *, default: Any = None, minimum: int = 0) -> int:
+    v = raw.get(key, default)
+    if v is None:
+        raise _err(where, key, "is required")
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise _err(where, key, f"must be an integer, got {v!r}")
+    if v < minimum:
+        raise _err(where, key, f"must be >= {minimum}, got {v}")
+    return v
+
+
+def _num(v: Any, where: str, key: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise _err(where, key, f"must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _fractions(v: Any, where: str, key: str, *, allow_empty: bool) -> tuple[float, ...]:
+    if not isinstance(v, list) or (not v and not allow_empty):
+        raise _err(where, key, f"must be a {'' if allow_empty else 'non-empty '}list of numbers in (0, 1], got {v!r}")
+    out = []
+    for f in v:
+        f = _num(f, where, key)
+        if not 0.0 < f <= 1.0:
+            raise _err(where, key, f"fractions must lie in (0, 1] (zero-shot is implied), got {f}")
+        out.append(f)
+    if len(set(out)) != len(out):
+        raise _err(where, key, f"has duplicates: {v}")
+    return tuple(sorted(out))
+
+
+def parse_protocol(raw: Any, where: str) -> Protocol:
+    """Validate a protocol mapping (as read from YAML) and compute its hash."""
+    if not isinstance(raw, dict):
+        raise ProtocolError(f"{where}: expected a mapping at the top level, got {type(raw).__name__}")
+    unknown = sorted(set(raw) - TOP_FIELDS)
+    if unknown:
+        raise _err(where, unknown[0], f"unknown field (allowed: {', '.join(sorted(TOP_FIELDS))})")
+    name = raw.get("name")
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise _err(where, "name", f"must match {NAME_RE.pattern}, got {name!r}")
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        raise _err(where, "description", "must be a string")
+    c = _int(raw, "c", where, minimum=1)
+    m = _int(raw, "m", where, minimum=1)
+    fractions = _fractions(raw.get("fractions"), where, "fractions", allow_empty=False)
+    repeats = _int(raw, "repeats", where, minimum=1)
+    zrep = _int(raw, "zero_shot_repeats", where, default=1, minimum=1)
+    seed = _int(raw, "seed", where, default=0)
+    batch = _int(raw, "batch_size", where, default=1024, minimum=1)
+    example = _int(raw, "example_window", where, default=0)
+    to = raw.get("timeouts", {}) or {}
+    if not isinstance(to, dict):
+        raise _err(where, "timeouts", "must be a mapping {fit_s, predict_s}")
+    bad = sorted(set(to) - TIMEOUT_FIELDS)
+    if bad:
+        raise _err(where, f"timeouts.{bad[0]}", f"unknown field (allowed: {sorted(TIMEOUT_FIELDS)})")
+    fit_s = _num(to.get("fit_s", 3600), where, "timeouts.fit_s")
+    pred_s = _num(to.get("predict_s", 600), where, "timeouts.predict_s")
+    if fit_s <= 0 or pred_s <= 0:
+        raise _err(where, "timeouts", "timeouts must be > 0 seconds")
+
+    ds_raw = raw.get("datasets")
+    if not isinstance(ds_raw, list) or not ds_raw:
+        raise _err(where, "datasets", "must be a non-empty list of {id: NAME@vN, ...}")
+    datasets = []
+    for i, d in enumerate(ds_raw):
+        fld = f"datasets[{i}]"
+        if isinstance(d, str):
+            d = {"id": d}
+        if not isinstance(d, dict):
+            raise _err(where, fld, f"must be a mapping with 'id', got {d!r}")
+        bad = sorted(set(d) - DATASET_FIELDS)
+        if bad:
+            raise _err(where, f"{fld}.{bad[0]}", f"unknown field (allowed: {sorted(DATASET_FIELDS)})")
+        did = d.get("id")
+        if not isinstance(did, str) or not DATASET_RE.match(did):
+            raise _err(where, f"{fld}.id", f"must be a dataset id pinned to a version (NAME@vN), got {did!r}")
+        preset = d.get("preset")
+        if preset is not None and (not isinstance(preset, str) or not preset):
+            raise _err(where, f"{fld}.preset", f"must be a preset name, got {preset!r}")
+        fr = _fractions(d["fractions"], where, f"{fld}.fractions", allow_empty=True) if "fractions" in d else fractions
+        mtw = d.get("max_test_windows")
+        if mtw is not None:
+            mtw = _int(d, "max_test_windows", where + f" {fld}", minimum=1)
+        datasets.append(DatasetEntry(id=did, preset=preset, fractions=fr, max_test_windows=mtw))
+    keys = [d.key for d in datasets]
+    if len(set(keys)) != len(keys):
+        raise _err(where, "datasets", f"lists a dataset twice: {keys}")
+
+    budgets = raw.get("budgets", {}) or {}
+    if not isinstance(budgets, dict):
+        raise _err(where, "budgets", "must be a mapping model name -> {kwarg: value}")
+    for k, v in budgets.items():
+        if not isinstance(k, str) or not isinstance(v, dict) or not all(isinstance(a, str) for a in v):
+            raise _err(where, f"budgets.{k}", f"must be a mapping of keyword arguments, got {v!r}")
+
+    canonical = {
+        "name": name, "c": c, "m": m, "fractions": list(fractions), "repeats": repeats,
+        "zero_shot_repeats": zrep, "seed": seed, "batch_size": batch, "example_window": example,
+        "timeouts": {"fit_s": fit_s, "predict_s": pred_s},
+        "datasets": [{"id": d.id, "preset": d.preset, "fractions": list(d.fractions),
+                      "max_test_windows": d.max_test_windows} for d in datasets],
+        "budgets": budgets,
+    }
+    digest = hashlib.sha256(json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return Protocol(
+        name=name, description=desc, c=c, m=m, fractions=fractions, repeats=repeats,
+        zero_shot_repeats=zrep, seed=seed, batch_size=batch, example_window=example,
+        fit_timeout_s=fit_s, predict_timeout_s=pred_s, datasets=tuple(datasets),
+        budgets={k: dict(v) for k, v in budgets.items()}, sha256=digest, path=where,
+    )
+
+
+def benchmark_dirs() -> list[Path]:
+    """Where profile names are looked up: ``$DYNFM_BENCHMARK``, ``./benchmark``, the source checkout."""
+    out = []
+    env = os.environ.get("DYNFM_BENCHMARK")
+    if env:
+        out.append(Path(env))
+    out.append(Path.cwd() / "benchmark")
+    for parent in Path(__file__).resolve().parents:
+        if (parent / "benchmark").is_dir() and (parent / "pyproject.toml").exists():
+            out.append(parent / "benchmark")
+            break
+    return out
+
+
+def find_protocol(name_or_path: str | os.PathLike) -> Path:
+    """A profile name (``smoke``) or a path to a YAML file → the file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.exists():
+            raise FileNotFoundError(f"{p}: protocol file not found")
+        return p
+    for d in benchmark_dirs():
+        cand = d / f"{name_or_path}.yaml"
+        if cand.exists():
+            return cand
+    raise FileNotFoundError(
+        f"protocol {str(name_or_path)!r} not found in {', '.join(str(d) for d in benchmark_dirs())} "
+        "(give a profile name such as smoke, quick, paper, or a path to a YAML file)"
+    )
+
+
+def load_protocol(name_or_path: str | os.PathLike) -> Protocol:
+    """Load and validate a protocol by profile name or path (``yaml.safe_load``: no code runs)."""
+    path = find_protocol(name_or_path)
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ProtocolError(f"{path}: invalid YAML ({exc})") from exc
+    return parse_protocol(raw, str(path))

@@ -1,0 +1,116 @@
+"""``submission.yaml``: who a results folder belongs to and how its model was trained.
+
+The leaderboard ranks like with like, so every submission says what kind of model it is:
+
+* ``zero-shot`` — pretrained elsewhere, never trained on the evaluation datasets (runs at 0 %);
+* ``fine-tuned`` — pretrained, then trained on each training subset of the protocol;
+* ``from-scratch`` — trained only on each training subset;
+* ``reference`` — not a competitor (persistence, the oracle with the true simulator, …):
+  shown for scale, never ranked.
+
+``trained_on_eval_data`` is the leakage flag: true when the model saw evaluation test data
+(or its pretraining corpus contains the evaluation datasets); such a submission is refused
+unless it is a reference. Errors name the file and the field, so a user can fix the YAML.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+KINDS = ("zero-shot", "fine-tuned", "from-scratch", "reference")
+FIELDS = ("name", "kind", "pretraining_data", "trained_on_eval_data", "n_params", "code", "notes")
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
+FILENAME = "submission.yaml"
+
+
+class SubmissionError(ValueError):
+    """A malformed submission.yaml; the message names the file and the field."""
+
+
+@dataclass
+class Submission:
+    name: str
+    kind: str
+    trained_on_eval_data: bool = False
+    pretraining_data: list[str] | None = None
+    n_params: int | None = None
+    code: str = ""
+    notes: str = ""
+
+    @property
+    def zero_shot(self) -> bool:
+        return self.kind == "zero-shot"
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        return {k: d[k] for k in FIELDS}
+
+    def save(self, path: str | Path) -> None:
+        """Write atomically (temp file + rename) so a kill never leaves half a submission.yaml."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False), encoding="utf-8")
+        tmp.replace(path)
+
+
+def _err(where: str, fld: str, msg: str) -> SubmissionError:
+    return SubmissionError(f"{where}: field '{fld}': {msg}")
+
+
+def parse_submission(raw: Any, where: str) -> Submission:
+    """Validate a submission mapping; every problem is reported with its field name."""
+    if not isinstance(raw, dict):
+        raise SubmissionError(f"{where}: expected a mapping with fields {', '.join(FIELDS)}")
+    unknown = sorted(str(k) for k in set(raw) - set(FIELDS))
+    if unknown:
+        raise _err(where, unknown[0], f"unknown field (allowed: {', '.join(FIELDS)})")
+    name = raw.get("name")
+    if not isinstance(name, str) or not NAME_RE.match(name):
+        raise _err(where, "name", f"must be 1-80 characters of letters, digits, '.', '_' or '-', got {name!r}")
+    kind = raw.get("kind")
+    if kind not in KINDS:
+        raise _err(where, "kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
+    if "trained_on_eval_data" not in raw:
+        raise _err(where, "trained_on_eval_data", "is required (true or false: did the model see evaluation data?)")
+    leak = raw["trained_on_eval_data"]
+    if not isinstance(leak, bool):
+        raise _err(where, "trained_on_eval_data", f"must be true or false, got {leak!r}")
+    pre = raw.get("pretraining_data")
+    if isinstance(pre, str):
+        pre = [pre]
+    if pre is not None and (not isinstance(pre, list) or not all(isinstance(p, str) and p for p in pre)):
+        raise _err(where, "pretraining_data", f"must be a dataset id or a list of them, got {pre!r}")
+    if kind in ("zero-shot", "fine-tuned") and not pre:
+        raise _err(where, "pretraining_data", f"is required for kind {kind} (which corpus was it pretrained on?)")
+    n_params = raw.get("n_params")
+    if n_params is not None and (isinstance(n_params, bool) or not isinstance(n_params, int) or n_params < 0):
+        raise _err(where, "n_params", f"must be a non-negative integer or empty, got {n_params!r}")
+    for fld in ("code", "notes"):
+        v = raw.get(fld, "")
+        if v is None:
+            v = ""
+        if not isinstance(v, str):
+            raise _err(where, fld, f"must be a string, got {v!r}")
+    return Submission(
+        name=name, kind=kind, trained_on_eval_data=leak, pretraining_data=pre, n_params=n_params,
+        code=raw.get("code") or "", notes=raw.get("notes") or "",
+    )
+
+
+def load_submission(path: str | Path) -> Submission:
+    """Read ``submission.yaml`` (a file, or the results folder holding it)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / FILENAME
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: submission.yaml not found")
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise SubmissionError(f"{path}: invalid YAML ({exc})") from exc
+    return parse_submission(raw, str(path))

@@ -1,0 +1,290 @@
+"""The foundation transformer for dynamical systems, in one file (nanoGPT style).
+
+A decoder-only transformer after TimesFM, as the paper describes it (PAPER.md, "Model"):
+
+* each step's ``(x, u)`` is padded to fixed maxima (``max_dx``, ``max_du``) with mask channels, so
+  one set of weights serves systems of any size;
+* a residual-block embedding maps the step's features to ``d_model``;
+* ``n_layers`` pre-norm causal self-attention blocks (``F.scaled_dot_product_attention`` with
+  ``is_causal=True``, so a position never sees a later one);
+* a residual-block head with output patch ``patch`` (= 2): position ``t`` predicts the states
+  ``x[t+1] … x[t+patch]``.
+
+The input for a window with context ``c`` and horizon ``m`` is
+``{(x, u)_0..c-1, (0, u)_c..c+m-1}``: the horizon states are placeholders (zero, "observed"
+channel 0), so the whole prediction is read off one forward pass. States are normalized per
+window with statistics of the *context* only, so nothing of the horizon leaks in.
+
+Everything a caller needs is here: :class:`TransformerConfig`, the presets, :func:`build_features`
+(raw arrays -> token features, with per-window normalization), :class:`DynTransformer` and
+:func:`forecast` (features -> predicted future states, denormalized). Training lives in
+``dynfm.training``; the ``Predictor`` wrappers in ``dynfm.models.foundation``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+# ----------------------------------------------------------------------------- configuration
+
+
+@dataclass(frozen=True)
+class TransformerConfig:
+    """Architecture of one :class:`DynTransformer`; saved next to every checkpoint."""
+
+    max_dx: int = 8  # states are zero-padded to this many dimensions
+    max_du: int = 2  # actions are zero-padded to this many dimensions
+    d_model: int = 128
+    n_layers: int = 20
+    n_heads: int = 4
+    d_ff: int = 384  # hidden width of each block's MLP
+    patch: int = 2  # output patch: each position predicts its next `patch` states
+    norm_eps: float = 1e-3  # floor of the per-window std, so a constant context cannot blow up
+
+    def __post_init__(self) -> None:
+        for f in ("max_dx", "max_du", "d_model", "n_layers", "n_heads", "d_ff", "patch"):
+            v = getattr(self, f)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"TransformerConfig.{f} must be a positive int, got {v!r}")
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+        if not self.norm_eps > 0:
+            raise ValueError(f"TransformerConfig.norm_eps must be > 0, got {self.norm_eps}")
+
+    @property
+    def d_in(self) -> int:
+        """Token features: x·observed [max_dx], observed [1], dim-valid [max_dx], u [max_du], u-valid."""
+        return 2 * self.max_dx + 1 + 2 * self.max_du
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TransformerConfig:
+        """Strict: an unknown or missing key is an error, so a checkpoint never loads half-right."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        missing = sorted(names - set(d))
+        if unknown or missing:
+            raise ValueError(
+                f"transformer config: unknown keys {unknown}, missing keys {missing}; expected {sorted(names)}"
+            )
+        return cls(**d)
+
+
+PRESETS: dict[str, TransformerConfig] = {
+    # The paper's model: 20 layers, about 3.4 M parameters.
+    "fm-3.4m": TransformerConfig(d_model=128, n_layers=20, n_heads=4, d_ff=384),
+    # The paper's small transformer ("ST"): the same architecture, 8 layers, about 200 k parameters.
+    "st-200k": TransformerConfig(d_model=48, n_layers=8, n_heads=4, d_ff=144),
+}
+
+
+def preset(name: str, **overrides: Any) -> TransformerConfig:
+    """A named configuration, optionally with fields overridden (tests use tiny ones)."""
+    if name not in PRESETS:
+        raise KeyError(f"unknown transformer preset {name!r}; known: {sorted(PRESETS)}")
+    return TransformerConfig(**{**PRESETS[name].to_dict(), **overrides})
+
+
+# ----------------------------------------------------------------------------- the network
+
+
+class ResidualBlock(nn.Module):
+    """TimesFM's residual block: ``W_out · silu(W_h · z) + W_skip · z``.
+
+    The linear skip lets the block pass raw values through untouched (useful for states, which a
+    one-step predictor mostly copies) while the hidden path learns the correction.
+    """
+
+    def __init__(self, d_in: int, d_hidden: int, d_out: int) -> None:
+        super().__init__()
+        self.hidden = nn.Linear(d_in, d_hidden)
+        self.out = nn.Linear(d_hidden, d_out)
+        self.skip = nn.Linear(d_in, d_out)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.out(F.silu(self.hidden(z))) + self.skip(z)
+
+
+class CausalSelfAttention(nn.Module):
+    """Multi-head self-attention with one fused qkv projection and SDPA's causal kernel."""
+
+    def __init__(self, cfg: TransformerConfig) -> None:
+        super().__init__()
+        self.n_heads = cfg.n_heads
+        self.qkv = nn.Linear(cfg.d_model, 3 * cfg.d_model)
+        self.proj = nn.Linear(cfg.d_model, cfg.d_model)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        b, t, d = h.shape
+        q, k, v = self.qkv(h).view(b, t, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+        y = F.scaled_dot_product_attention(q, k, v, is_causal=True)
+        return self.proj(y.transpose(1, 2).reshape(b, t, d))
+
+
+class Block(nn.Module):
+    """Pre-norm decoder block: ``h + attn(ln(h))``, then ``h + mlp(ln(h))``."""
+
+    def __init__(self, cfg: TransformerConfig) -> None:
+        super().__init__()
+        self.ln1 = nn.LayerNorm(cfg.d_model)
+        self.attn = CausalSelfAttention(cfg)
+        self.ln2 = nn.LayerNorm(cfg.d_model)
+        self.fc = nn.Linear(cfg.d_model, cfg.d_ff)
+        self.fc_out = nn.Linear(cfg.d_ff, cfg.d_model)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        h = h + self.attn(self.ln1(h))
+        return h + self.fc_out(F.gelu(self.fc(self.ln2(h)), approximate="tanh"))
+
+
+def sinusoidal_positions(n: int, d: int) -> torch.Tensor:
+    """Fixed sinusoidal position codes ``[n, d]``: no parameters, and no limit on the length."""
+    pos = torch.arange(n, dtype=torch.float32)[:, None]
+    freq = torch.exp(torch.arange(0, d, 2, dtype=torch.float32) * (-math.log(10000.0) / d))
+    pe = torch.zeros(n, d)
+    pe[:, 0::2] = torch.sin(pos * freq)
+    pe[:, 1::2] = torch.cos(pos * freq[: d // 2])
+    return pe
+
+
+class DynTransformer(nn.Module):
+    """Token features ``[B, T, d_in]`` -> next-state patches ``[B, T, patch, max_dx]`` (normalized)."""
+
+    def __init__(self, cfg: TransformerConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.embed = ResidualBlock(cfg.d_in, cfg.d_model, cfg.d_model)
+        self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layers))
+        self.ln_f = nn.LayerNorm(cfg.d_model)
+        self.head = ResidualBlock(cfg.d_model, cfg.d_model, cfg.patch * cfg.max_dx)
+        # Not a parameter and not saved: recomputed identically from the config.
+        self.register_buffer("pos", sinusoidal_positions(256, cfg.d_model), persistent=False)
+        self.apply(self._init)
+        # GPT-2's depth-scaled init of the residual projections keeps deep stacks stable at start.
+        for name, p in self.named_parameters():
+            if name.endswith(("attn.proj.weight", "fc_out.weight")):
+                nn.init.normal_(p, std=0.02 / math.sqrt(2 * cfg.n_layers))
+
+    @staticmethod
+    def _init(mod: nn.Module) -> None:
+        if isinstance(mod, nn.Linear):
+            nn.init.normal_(mod.weight, std=0.02)
+            nn.init.zeros_(mod.bias)
+
+    @property
+    def n_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        b, t, d = feats.shape
+        if d != self.cfg.d_in:
+            raise ValueError(f"DynTransformer: expected features [B, T, {self.cfg.d_in}], got {tuple(feats.shape)}")
+        if t > self.pos.shape[0]:
+            self.pos = sinusoidal_positions(2 * t, self.cfg.d_model).to(self.pos.device)
+        h = self.embed(feats) + self.pos[:t].to(feats.dtype)
+        for block in self.blocks:
+            h = block(h)
+        return self.head(self.ln_f(h)).view(b, t, self.cfg.patch, self.cfg.max_dx)
+
+
+# ----------------------------------------------------------------------------- windows <-> tokens
+
+
+@dataclass
+class Window:
+    """One batch of windows as token features, with what is needed to undo the normalization."""
+
+    feats: torch.Tensor  # [B, T, d_in]
+    x_norm: torch.Tensor  # [B, T, max_dx] all states normalized with the context stats (targets)
+    dim_valid: torch.Tensor  # [B, max_dx] 1 where the state dimension exists
+    mean: torch.Tensor  # [B, max_dx] context mean per dimension
+    std: torch.Tensor  # [B, max_dx] context std per dimension (floored)
+
+
+def build_features(
+    x: torch.Tensor,
+    u: torch.Tensor,
+    ctx_len: torch.Tensor | int,
+    cfg: TransformerConfig,
+    *,
+    d_x: torch.Tensor | None = None,
+    state_mask: torch.Tensor | None = None,
+) -> Window:
+    """Raw window ``x [B, T, d_x]`` (horizon states may be anything), ``u [B, T, d_u]`` -> tokens.
+
+    ``ctx_len`` (int or ``[B]``) is the number of context steps ``c``: states at ``t >= c`` are
+    replaced by placeholders *before* anything else touches them, and the normalization statistics
+    are taken over ``t < c`` only, so the output provably cannot depend on horizon states.
+    ``d_x [B]`` gives each row's true state dimension when rows are zero-padded (mixed corpora);
+    ``state_mask [B, T]`` (True = hide) is the training-time random masking of context states.
+    Actions are all given (context and future), so they are normalized with their own window stats.
+    """
+    b, t, dx = x.shape
+    du = u.shape[-1]
+    if dx > cfg.max_dx or du > cfg.max_du:
+        raise ValueError(f"d_x={dx}, d_u={du} exceed the model maxima d_x<={cfg.max_dx}, d_u<={cfg.max_du}")
+    dev = x.device
+    x = x.float()
+    u = u.float()
+    if isinstance(ctx_len, int):
+        ctx_len = torch.full((b,), ctx_len, device=dev)
+    steps = torch.arange(t, device=dev)
+    in_ctx = steps[None, :] < ctx_len[:, None]  # [B, T]
+    observed = in_ctx if state_mask is None else in_ctx & ~state_mask
+    if d_x is None:
+        d_x = torch.full((b,), dx, device=dev)
+    dim_valid = (torch.arange(cfg.max_dx, device=dev)[None, :] < d_x[:, None]).float()  # [B, max_dx]
+
+    xp = torch.zeros(b, t, cfg.max_dx, device=dev)
+    xp[..., :dx] = x
+    xp = torch.where(in_ctx[..., None], xp, torch.zeros((), device=dev))  # horizon -> placeholder 0
+    w = in_ctx.float()[..., None]
+    n = w.sum(1).clamp_min(1.0)
+    mean = (xp * w).sum(1) / n
+    var = (((xp - mean[:, None]) * w) ** 2).sum(1) / n
+    std = var.sqrt().clamp_min(cfg.norm_eps)
+    x_norm = (xp - mean[:, None]) / std[:, None] * dim_valid[:, None]
+    obs = observed.float()[..., None]
+
+    up = torch.zeros(b, t, cfg.max_du, device=dev)
+    up[..., :du] = u
+    u_mean = up.mean(1, keepdim=True)
+    u_std = up.std(1, unbiased=False, keepdim=True).clamp_min(cfg.norm_eps)
+    u_valid = torch.zeros(b, t, cfg.max_du, device=dev)
+    u_valid[..., :du] = 1.0
+    un = (up - u_mean) / u_std * u_valid
+
+    feats = torch.cat([x_norm * obs, obs, dim_valid[:, None].expand(b, t, -1), un, u_valid], dim=-1)
+    return Window(feats=feats, x_norm=x_norm, dim_valid=dim_valid, mean=mean, std=std)
+
+
+def horizon_from_output(out: torch.Tensor, c: int, m: int) -> torch.Tensor:
+    """Read the ``m`` horizon states off one forward pass: position ``t`` predicts ``x[t+1]``.
+
+    ``out [B, T, patch, max_dx]`` -> ``[B, m, max_dx]`` from positions ``c-1 … c+m-2`` (first patch
+    element), the paper's ``x̂_{c+1} … x̂_{c+m}``.
+    """
+    return out[:, c - 1 : c + m - 1, 0]
+
+
+@torch.no_grad()
+def forecast(
+    model: DynTransformer, x_ctx: torch.Tensor, u_ctx: torch.Tensor, u_future: torch.Tensor
+) -> torch.Tensor:
+    """Context ``x [B, c, d_x]``, ``u [B, c, d_u]`` and future actions ``[B, m, d_u]`` -> ``[B, m, d_x]``."""
+    b, c, dx = x_ctx.shape
+    m = u_future.shape[1]
+    x = torch.cat([x_ctx, x_ctx.new_zeros(b, m, dx)], dim=1)
+    u = torch.cat([u_ctx, u_future], dim=1)
+    win = build_features(x, u, c, model.cfg)
+    feats = win.feats.to(next(model.parameters()).dtype)
+    pred = horizon_from_output(model(feats), c, m).float()
+    return (pred * win.std[:, None] + win.mean[:, None])[..., :dx]
