@@ -1,0 +1,39 @@
+# dynfm: `make demo` (set-up + the main job) and `make test` (the test suite), from nothing.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+STAMP  := $(VENV)/.installed
+export DYNFM_MIRROR ?= $(abspath ../shared/mirror)
+
+.PHONY: install demo test lint bench clean chromium
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -c constraints.txt -e '.[dev,distributed]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# Chromium for the leaderboard's browser test (Debian package; installed only where missing).
+chromium:
+	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
+	  { (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || \
+	    echo "warning: could not install chromium; the browser test will be skipped"; }
+
+demo: $(STAMP)
+	$(PY) -m dynfm.demo
+
+test: $(STAMP) chromium
+	$(VENV)/bin/ruff check src tests benchmarks
+	$(PY) -m pytest -q -p no:cacheprovider
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_data.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Shared matplotlib figures: dataset trajectories and RKHS vector fields (Agg backend, PNG)."""

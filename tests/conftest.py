@@ -1,0 +1,43 @@
+"""Shared test set-up: a private cache per test session and the upstream mirror of ../shared.
+
+``DYNFM_HOME`` points at a session temp folder (so tests never touch a user's cache, and
+datasets built by one test are reused by the next); ``DYNFM_MIRROR`` defaults to the repository's
+sibling ``shared/mirror`` (override with the environment variable).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_MIRROR = REPO.parent / "shared" / "mirror"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def dynfm_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    home = Path(os.environ.get("DYNFM_TEST_HOME") or tmp_path_factory.mktemp("dynfm-home"))
+    os.environ["DYNFM_HOME"] = str(home)
+    os.environ.setdefault("DYNFM_MIRROR", str(DEFAULT_MIRROR))
+    return home
+
+
+@pytest.fixture(scope="session")
+def mirror_dir() -> Path:
+    path = Path(os.environ.get("DYNFM_MIRROR") or DEFAULT_MIRROR)
+    if not path.is_dir():
+        pytest.skip(f"upstream mirror not found at {path}; set DYNFM_MIRROR")
+    return path
+
+
+@pytest.fixture
+def definitions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """A private copy of ``datasets/`` whose configs a test may edit; returns a writer function."""
+    import shutil
+
+    root = tmp_path / "defs"
+    shutil.copytree(REPO / "datasets", root, ignore=shutil.ignore_patterns("*.png", "v*"))
+    monkeypatch.setenv("DYNFM_DATASETS", str(root))
+    return root
