@@ -13,8 +13,9 @@ from dynfm.data.trajectory import DataError, TrajectorySet
 _BASE_COLUMNS = ("traj_id", "x", "u", "dt", "params")
 
 
-def open_manifest(spec: str, *, preset: str | None = None, build: bool = True, mirror: str | None = None,
-                  progress: bool = True) -> Manifest:
+def open_manifest(
+    spec: str, *, preset: str | None = None, build: bool = True, mirror: str | None = None, progress: bool = True
+) -> Manifest:
     """The manifest of a built dataset; builds (or fetches and processes) it when missing."""
     d = resolve(spec)
     out = cache.dataset_dir(d.id, d.version, preset)
@@ -80,11 +81,20 @@ def load_dataset(
     if fraction is not None and split != "train":
         raise ValueError(f"fraction subsets exist for the train split only, not {split!r}")
     cols = read_split(manifest, split)
-    extra = {k: (v if isinstance(v, np.ndarray) else np.asarray(v, dtype=object))
-             for k, v in cols.items() if k not in _BASE_COLUMNS}
+    extra = {
+        k: (v if isinstance(v, np.ndarray) else np.asarray(v, dtype=object))
+        for k, v in cols.items()
+        if k not in _BASE_COLUMNS
+    }
     ts = TrajectorySet(
-        x=cols["x"], u=cols["u"], dt=cols["dt"], ids=cols["traj_id"], params=cols["params"],
-        stats=manifest.data["stats"], meta=dataset_meta(spec, manifest), extra=extra,
+        x=cols["x"],
+        u=cols["u"],
+        dt=cols["dt"],
+        ids=cols["traj_id"],
+        params=cols["params"],
+        stats=manifest.data["stats"],
+        meta=dataset_meta(spec, manifest),
+        extra=extra,
     )
     ts.meta["split"] = split
     if fraction is not None:

@@ -66,7 +66,8 @@ def check_shard(data: ShardData, cfg: dict[str, Any], spec: ShardSpec) -> None:
     n = len(data)
     if data.x.shape != (n, L, d_x) or data.u.shape != (n, L, d_u):
         raise DataError(
-            f"shard {spec.key}: builder returned x {data.x.shape}, u {data.u.shape}; schema wants [n, {L}, {d_x}] / [n, {L}, {d_u}]"
+            f"shard {spec.key}: builder returned x {data.x.shape}, u {data.u.shape}; "
+            f"the schema wants [n, {L}, {d_x}] and [n, {L}, {d_u}]"
         )
     if not (np.all(np.isfinite(data.x)) and np.all(np.isfinite(data.u))):
         raise DataError(f"shard {spec.key}: builder returned NaN or inf values; refusing to write them")
@@ -113,7 +114,14 @@ def _progress(total: int, desc: str, enabled: bool):
 
 
 def _run_all(
-    todo: list[ShardSpec], builder: str, cfg: dict, ctx: BuildContext, parts: Path, workers: int, engine: str, show: bool
+    todo: list[ShardSpec],
+    builder: str,
+    cfg: dict,
+    ctx: BuildContext,
+    parts: Path,
+    workers: int,
+    engine: str,
+    show: bool,
 ) -> None:
     bar = _progress(len(todo), f"build {cfg['id']}", show)
     try:
@@ -138,9 +146,7 @@ def _run_all(
         bar.close()
 
 
-def fraction_subsets(
-    train_ids: list[int], fractions: Iterable[float], repeats: int, seed: int
-) -> dict[str, Any]:
+def fraction_subsets(train_ids: list[int], fractions: Iterable[float], repeats: int, seed: int) -> dict[str, Any]:
     """Training subsets of the data-fraction protocol.
 
     Each (fraction, repeat) is drawn independently from its own seed ``(seed, fraction, repeat)``
@@ -220,19 +226,32 @@ def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: Bu
             extra = {k: v for k, v in cols.items() if k not in ("traj_id", "x", "u", "dt", "params")}
             rel = f"data/{split}-{j:05d}-of-{len(specs):05d}.parquet"
             table = parquet.build_table(
-                ids, cols["x"], cols["u"], cols["dt"], cols["params"], extra,
+                ids,
+                cols["x"],
+                cols["u"],
+                cols["dt"],
+                cols["params"],
+                extra,
                 meta={"dataset": d.spec, "split": split},
             )
             parquet.write_table(out / rel, table)
-            files.append({"path": rel, "split": split, "rows": n, "bytes": (out / rel).stat().st_size,
-                          "sha256": sha256_file(out / rel)})
+            files.append(
+                {
+                    "path": rel,
+                    "split": split,
+                    "rows": n,
+                    "bytes": (out / rel).stat().st_size,
+                    "sha256": sha256_file(out / rel),
+                }
+            )
             splits[split].extend(ids.tolist())
             if split == "train":
                 stats.add(cols["x"], cols["u"])
     proto = cfg.get("protocol") or {}
     fractions = (
         fraction_subsets(splits.get("train", []), proto.get("fractions", []), int(proto.get("repeats", 0)), cfg["seed"])
-        if splits.get("train") else {}
+        if splits.get("train")
+        else {}
     )
     schema = dict(cfg["schema"])
     manifest = Manifest(
@@ -241,8 +260,12 @@ def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: Bu
             "version": d.version,
             "preset": cfg.get("preset"),
             "dynfm_version": __version__,
-            "generator": {"builder": cfg["builder"], "seed": cfg["seed"], "code_version": __version__,
-                          "config": {k: v for k, v in cfg.items() if k != "preset"}},
+            "generator": {
+                "builder": cfg["builder"],
+                "seed": cfg["seed"],
+                "code_version": __version__,
+                "config": {k: v for k, v in cfg.items() if k != "preset"},
+            },
             "schema": schema,
             "files": files,
             "splits": splits,

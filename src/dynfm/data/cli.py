@@ -21,8 +21,15 @@ def cmd_list(args: argparse.Namespace) -> int:
     rows = []
     for d in list_datasets():
         built = [p.name for p in (cache.home() / "datasets" / d.id).glob("v*") if (p / "manifest.json").exists()]
-        rows.append((d.spec, d.config.get("source", ""), ",".join(d.presets) or "-", ",".join(sorted(built)) or "-",
-                     d.config.get("title", "")))
+        rows.append(
+            (
+                d.spec,
+                d.config.get("source", ""),
+                ",".join(d.presets) or "-",
+                ",".join(sorted(built)) or "-",
+                d.config.get("title", ""),
+            )
+        )
     w = [max(len(r[i]) for r in rows + [("id", "source", "presets", "built", "")]) for i in range(4)]
     print(f"{'id':<{w[0]}}  {'source':<{w[1]}}  {'presets':<{w[2]}}  {'built':<{w[3]}}  title")
     for r in rows:
@@ -34,16 +41,26 @@ def _summary(manifest) -> str:
     s = manifest.data.get("summary", {})
     rows = ", ".join(f"{k} {v}" for k, v in s.get("rows", {}).items())
     counts = ", ".join(f"{k} {v}" for k, v in sorted(s.get("counts", {}).items()))
-    return f"{manifest.spec}{'+' + manifest.data['preset'] if manifest.data.get('preset') else ''}: {rows}" + (
-        f"\n  build counts: {counts}" if counts else "") + f"\n  manifest {manifest.path} (sha256 {manifest.sha256})"
+    return (
+        f"{manifest.spec}{'+' + manifest.data['preset'] if manifest.data.get('preset') else ''}: {rows}"
+        + (f"\n  build counts: {counts}" if counts else "")
+        + f"\n  manifest {manifest.path} (sha256 {manifest.sha256})"
+    )
 
 
 def cmd_build(args: argparse.Namespace) -> int:
     from dynfm.data.build import build_dataset
 
     t0 = time.perf_counter()
-    m = build_dataset(args.dataset, preset=args.preset, workers=args.workers, engine=args.engine,
-                      mirror=args.mirror, force=args.force, progress=not args.quiet)
+    m = build_dataset(
+        args.dataset,
+        preset=args.preset,
+        workers=args.workers,
+        engine=args.engine,
+        mirror=args.mirror,
+        force=args.force,
+        progress=not args.quiet,
+    )
     print(_summary(m) + f"\n  {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -58,7 +75,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if not args.preset and d.published_manifest.exists():
         pub = Manifest.load(d.published_manifest)
         if pub.sha256 != m.sha256:
-            problems.append(f"{m.path}: sha256 {m.sha256} differs from the published {d.published_manifest} ({pub.sha256})")
+            problems.append(
+                f"{m.path}: sha256 {m.sha256} differs from the published {d.published_manifest} ({pub.sha256})"
+            )
     for p in problems:
         print(f"FAIL {p}")
     if not problems:
@@ -74,13 +93,26 @@ def cmd_info(args: argparse.Namespace) -> int:
     path = cache.dataset_dir(d.id, d.version, args.preset) / "manifest.json"
     if not path.exists() and not args.preset and d.published_manifest.exists():
         path = d.published_manifest
-    info = {"id": d.spec, "title": d.config.get("title"), "source": d.config.get("source"),
-            "schema": d.config.get("schema"), "splits": d.config.get("splits"), "presets": d.presets}
+    info = {
+        "id": d.spec,
+        "title": d.config.get("title"),
+        "source": d.config.get("source"),
+        "schema": d.config.get("schema"),
+        "splits": d.config.get("splits"),
+        "presets": d.presets,
+    }
     if path.exists():
         m = Manifest.load(path)
-        info.update(manifest=str(path), manifest_sha256=m.sha256, summary=m.data.get("summary"),
-                    stats=m.data.get("stats"), fractions={k: ("all" if v == "train" else f"{len(v)} repeats x {len(v[0])} ids")
-                                                          for k, v in (m.data.get("fractions") or {}).items()})
+        info.update(
+            manifest=str(path),
+            manifest_sha256=m.sha256,
+            summary=m.data.get("summary"),
+            stats=m.data.get("stats"),
+            fractions={
+                k: ("all" if v == "train" else f"{len(v)} repeats x {len(v[0])} ids")
+                for k, v in (m.data.get("fractions") or {}).items()
+            },
+        )
     else:
         info["built"] = False
     print(json.dumps(info, indent=2))
@@ -123,8 +155,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         if name == "build":
             p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
-            p.add_argument("--engine", choices=["local", "ray"], default="local",
-                           help="ray: run shards on Ray (pip install 'dynfm[distributed]'; RAY_ADDRESS for a cluster)")
+            p.add_argument(
+                "--engine",
+                choices=["local", "ray"],
+                default="local",
+                help="ray: run shards on Ray (pip install 'dynfm[distributed]'; RAY_ADDRESS for a cluster)",
+            )
             p.add_argument("--force", action="store_true", help="rebuild even if a manifest exists")
         p.set_defaults(func=fn)
 

@@ -16,7 +16,9 @@ from typing import Any
 from dynfm.data.builders import BuildContext, ShardSpec
 
 
-def run_on_ray(todo: list[ShardSpec], builder: str, cfg: dict[str, Any], ctx: BuildContext, parts: Path) -> Iterator[str]:
+def run_on_ray(
+    todo: list[ShardSpec], builder: str, cfg: dict[str, Any], ctx: BuildContext, parts: Path
+) -> Iterator[str]:
     try:
         import ray
     except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -27,8 +29,9 @@ def run_on_ray(todo: list[ShardSpec], builder: str, cfg: dict[str, Any], ctx: Bu
     if not ray.is_initialized():
         import os
 
-        ray.init(address=os.environ.get("RAY_ADDRESS"), include_dashboard=False, log_to_driver=False,
-                 configure_logging=False)
+        ray.init(
+            address=os.environ.get("RAY_ADDRESS"), include_dashboard=False, log_to_driver=False, configure_logging=False
+        )
         started = True
     try:
         task = ray.remote(run_shard)

@@ -59,7 +59,10 @@ def read_hdf5(path: Path) -> dict:
             if "manifest" not in h5.attrs:
                 raise DataError(f"{path}: root attribute 'manifest' missing (not a dynfm export)")
             return {
-                "x": h5["x"][...], "u": h5["u"][...], "traj_id": h5["traj_id"][...], "dt": h5["dt"][...],
+                "x": h5["x"][...],
+                "u": h5["u"][...],
+                "traj_id": h5["traj_id"][...],
+                "dt": h5["dt"][...],
                 "params": [p.decode() if isinstance(p, bytes) else p for p in h5["params"][...]],
                 "split": [p.decode() if isinstance(p, bytes) else p for p in h5["split"][...]],
                 "manifest": json.loads(h5.attrs["manifest"]),

@@ -81,8 +81,9 @@ class Manifest:
             path = path / MANIFEST
         try:
             raw = path.read_bytes()
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: manifest not found (build the dataset with `dynfm datasets build`)")
+        except FileNotFoundError as exc:
+            msg = f"{path}: manifest not found (build the dataset with `dynfm datasets build`)"
+            raise FileNotFoundError(msg) from exc
         try:
             data = json.loads(raw)
         except json.JSONDecodeError as exc:
@@ -166,7 +167,9 @@ class Manifest:
             rows[entry.get("split")] = rows.get(entry.get("split"), 0) + int(entry["rows"])
         for split, ids in self.data["splits"].items():
             if rows.get(split, 0) != len(ids):
-                problems.append(f"{self.path}: split {split!r} lists {len(ids)} ids but its files hold {rows.get(split, 0)} rows")
+                problems.append(
+                    f"{self.path}: split {split!r} lists {len(ids)} ids but its files hold {rows.get(split, 0)} rows"
+                )
         return problems
 
 

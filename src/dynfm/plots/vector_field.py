@@ -39,10 +39,16 @@ def plot_vector_fields(spec: str, out: Path, n: int = 4, seed: int = 0) -> Path:
     fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.2), constrained_layout=True)
     for k, ax in enumerate(np.atleast_1d(axes)):
         P = pts.shape[0]
-        f = evaluate(pts, np.repeat(sim["support"][k : k + 1], P, 0), np.repeat(sim["alpha"][k : k + 1], P, 0),
-                     np.full(P, sim["ell"][k]), float(g["sigma2"]))
-        ax.streamplot(gx, gy, f[:, 0].reshape(gx.shape), f[:, 1].reshape(gx.shape), color="0.6", density=0.8,
-                      linewidth=0.7)
+        f = evaluate(
+            pts,
+            np.repeat(sim["support"][k : k + 1], P, 0),
+            np.repeat(sim["alpha"][k : k + 1], P, 0),
+            np.full(P, sim["ell"][k]),
+            float(g["sigma2"]),
+        )
+        ax.streamplot(
+            gx, gy, f[:, 0].reshape(gx.shape), f[:, 1].reshape(gx.shape), color="0.6", density=0.8, linewidth=0.7
+        )
         ax.plot(sim["x"][k, :, 0], sim["x"][k, :, 1], "-", color="C3", lw=1.8)
         ax.plot(sim["x"][k, 0, 0], sim["x"][k, 0, 1], "o", color="C3")
         ax.scatter(sim["support"][k, :, 0], sim["support"][k, :, 1], s=8, color="C0", zorder=3)
@@ -51,8 +57,9 @@ def plot_vector_fields(spec: str, out: Path, n: int = 4, seed: int = 0) -> Path:
         ax.set_title(f"‖f‖ = {sim['norm'][k, 0]:.2f}, {sim['norm'][k, 1]:.2f}; l = {sim['ell'][k]:.2f}", fontsize=8)
         ax.set_xlabel("$x_1$")
     np.atleast_1d(axes)[0].set_ylabel("$x_2$")
-    fig.suptitle(f"{cfg['id']}: sampled vector fields (grey), support points (blue), one Euler trajectory (red)",
-                 fontsize=9)
+    fig.suptitle(
+        f"{cfg['id']}: sampled vector fields (grey), support points (blue), one Euler trajectory (red)", fontsize=9
+    )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)

@@ -39,7 +39,9 @@ def rkhs_norms(support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, 
     return np.sqrt(np.maximum(quad, 0.0))
 
 
-def evaluate(z: np.ndarray, support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:
+def evaluate(
+    z: np.ndarray, support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, sigma2: float
+) -> np.ndarray:
     """The vector fields at one point each: ``z [B, d_in]`` → ``f(z) [B, d_x]``.
 
     ``‖z − s‖² = ‖z‖² + ‖s‖² − 2 z·s`` keeps the work at two batched contractions and one exp;
@@ -77,8 +79,15 @@ class RKHSVectorField:
         n, d_in = int(p["n_support"]), int(p["d_in"])
         support = np.asarray(f_support, dtype=np.float64).reshape(n, d_in)
         alpha = np.asarray(f_alpha, dtype=np.float64).reshape(-1, n)
-        return cls(support, alpha, float(p["lengthscale"]), float(p["sigma2"]), float(p["dt"]),
-                   alpha.shape[0], d_in > alpha.shape[0])
+        return cls(
+            support,
+            alpha,
+            float(p["lengthscale"]),
+            float(p["sigma2"]),
+            float(p["dt"]),
+            alpha.shape[0],
+            d_in > alpha.shape[0],
+        )
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         z = np.atleast_2d(np.asarray(z, dtype=np.float64))

@@ -48,8 +48,23 @@ def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
     """Check the generator section; every error names the field."""
     where = f"datasets/{cfg.get('id', '?')}/config.yaml"
     g = dict(cfg.get("generator") or {})
-    need = ("x_min", "x_max", "n_support", "lengthscale", "sigma2", "sigma_alpha", "norm_min", "norm_max",
-            "dt", "tv_min", "tv_max", "tv_delta", "n_bins", "d_x", "context")
+    need = (
+        "x_min",
+        "x_max",
+        "n_support",
+        "lengthscale",
+        "sigma2",
+        "sigma_alpha",
+        "norm_min",
+        "norm_max",
+        "dt",
+        "tv_min",
+        "tv_max",
+        "tv_delta",
+        "n_bins",
+        "d_x",
+        "context",
+    )
     missing = [k for k in need if k not in g]
     if missing:
         raise DataError(f"{where}: generator lacks field(s) {missing}")
@@ -80,7 +95,9 @@ def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
         raise DataError(f"{where}: generator.context must be in [1, L-1 = {L - 1}], got {g['context']}")
     dims = g["d_x"] if isinstance(g["d_x"], list) else [g["d_x"]]
     if not dims or any(not isinstance(d, int) or not 1 <= d <= d_max for d in dims):
-        raise DataError(f"{where}: generator.d_x entries must be integers in [1, schema.d_x = {d_max}], got {g['d_x']!r}")
+        raise DataError(
+            f"{where}: generator.d_x entries must be integers in [1, schema.d_x = {d_max}], got {g['d_x']!r}"
+        )
     g["d_x"] = dims
     g["lengthscale"] = _as_range(g["lengthscale"], "lengthscale", where)
     if g["lengthscale"][0] <= 0:
@@ -118,7 +135,9 @@ def _actions(rng: np.random.Generator, b: int, L: int, d_u: int, a: dict[str, An
     return (mid + np.where(use_step[:, None, None], steps, pink)).astype(np.float32)
 
 
-def simulate_batch(rng: np.random.Generator, g: dict[str, Any], b: int, L: int, d_max: int, d_u: int) -> dict[str, np.ndarray]:
+def simulate_batch(
+    rng: np.random.Generator, g: dict[str, Any], b: int, L: int, d_max: int, d_u: int
+) -> dict[str, np.ndarray]:
     """Steps 1–3 for ``b`` candidates; returns the arrays of all of them plus a ``valid`` mask."""
     n = int(g["n_support"])
     dims = np.asarray(g["d_x"])
@@ -146,9 +165,10 @@ def simulate_batch(rng: np.random.Generator, g: dict[str, Any], b: int, L: int, 
         for k in range(L - 1):
             z = np.concatenate([x[:, k], u[:, k]], axis=1) if ctrl else x[:, k]
             x[:, k + 1] = x[:, k] + dt * evaluate(z, (support, s_sq), alpha, ell, sigma2)
-        valid = np.isfinite(x).all(axis=(1, 2)) & (np.abs(np.nan_to_num(x, nan=np.inf)).max(axis=(1, 2)) <= g["x_guard"])
-    return {"x": x, "u": u, "support": support, "alpha": alpha, "ell": ell, "d": d, "valid": valid,
-            "norm": target}
+        valid = np.isfinite(x).all(axis=(1, 2)) & (
+            np.abs(np.nan_to_num(x, nan=np.inf)).max(axis=(1, 2)) <= g["x_guard"]
+        )
+    return {"x": x, "u": u, "support": support, "alpha": alpha, "ell": ell, "d": d, "valid": valid, "norm": target}
 
 
 def total_variation(x: np.ndarray) -> np.ndarray:
@@ -240,18 +260,29 @@ class RKHSBuilder:
                 f"selection after {attempts} candidates; widen generator.tv_min/tv_max/tv_delta or the norms"
             )
         chosen, cap = balance_bins(pool["bin"], n_bins, n)
-        return self._rows(cfg, g, pool, chosen, spec, counts={
-            "candidates": attempts, "diverged": diverged, "rejected_tv": rejected_tv,
-            "rebalance_dropped": int(len(pool["tv"]) - n),
-        })
+        return self._rows(
+            cfg,
+            g,
+            pool,
+            chosen,
+            spec,
+            counts={
+                "candidates": attempts,
+                "diverged": diverged,
+                "rejected_tv": rejected_tv,
+                "rebalance_dropped": int(len(pool["tv"]) - n),
+            },
+        )
 
-        return self._rows(cfg, g, pool, chosen, spec, counts={
-            "candidates": attempts, "diverged": diverged, "rejected_tv": rejected_tv,
-            "rebalance_dropped": int(len(pool["tv"]) - n), "rebalance_topped_up": topped,
-        })
-
-    def _rows(self, cfg: dict[str, Any], g: dict[str, Any], pool: dict[str, np.ndarray], chosen: np.ndarray,
-              spec: ShardSpec, counts: dict[str, int]) -> ShardData:
+    def _rows(
+        self,
+        cfg: dict[str, Any],
+        g: dict[str, Any],
+        pool: dict[str, np.ndarray],
+        chosen: np.ndarray,
+        spec: ShardSpec,
+        counts: dict[str, int],
+    ) -> ShardData:
         d_max, d_u = cfg["schema"]["d_x"], cfg["schema"]["d_u"]
         ctrl = g["actions"] is not None
         params, f_support, f_alpha = [], [], []
@@ -262,14 +293,29 @@ class RKHSBuilder:
             alp = pool["alpha"][i][:d]
             f_support.append(sup.reshape(-1))
             f_alpha.append(alp.reshape(-1))
-            params.append(json.dumps({
-                "kind": "rkhs", "kernel": "rbf", "lengthscale": float(pool["ell"][i]), "sigma2": float(g["sigma2"]),
-                "n_support": int(g["n_support"]), "d_in": len(cols), "d_x": d, "dt": float(g["dt"]),
-                "norm": [float(v) for v in pool["norm"][i][:d]], "tv": float(pool["tv"][i]),
-            }, separators=(",", ":")))
+            params.append(
+                json.dumps(
+                    {
+                        "kind": "rkhs",
+                        "kernel": "rbf",
+                        "lengthscale": float(pool["ell"][i]),
+                        "sigma2": float(g["sigma2"]),
+                        "n_support": int(g["n_support"]),
+                        "d_in": len(cols),
+                        "d_x": d,
+                        "dt": float(g["dt"]),
+                        "norm": [float(v) for v in pool["norm"][i][:d]],
+                        "tv": float(pool["tv"][i]),
+                    },
+                    separators=(",", ":"),
+                )
+            )
         x = pool["x"][chosen]
         return ShardData(
-            x=x, u=pool["u"][chosen], dt=np.full(len(chosen), g["dt"], np.float32), params=params,
+            x=x,
+            u=pool["u"][chosen],
+            dt=np.full(len(chosen), g["dt"], np.float32),
+            params=params,
             columns={"d_x": pool["d"][chosen].astype(np.int8), "f_support": f_support, "f_alpha": f_alpha},
             counts=counts,
         )
