@@ -80,7 +80,8 @@ def parse_generator(cfg: dict[str, Any]) -> dict[str, Any]:
         raise DataError("config generator.params: must be a mapping of parameter name to value")
     bad = set(params_in) - set(cartpole.PHYSICAL)
     if bad:
-        raise DataError(f"config generator.params: unknown parameter(s) {sorted(bad)}; known: {list(cartpole.PHYSICAL)}")
+        known = list(cartpole.PHYSICAL)
+        raise DataError(f"config generator.params: unknown parameter(s) {sorted(bad)}; known: {known}")
     params = {k: _range(params_in.get(k, cartpole.DEFAULTS[k]), f"params.{k}") for k in cartpole.PHYSICAL}
     for k in ("m_cart", "m_pole", "l"):
         if params[k][0] <= 0:
