@@ -1,0 +1,11 @@
+"""The benchmark harness: protocols, the runner, metrics and submissions (DESIGN.md "Results")."""
+
+from dynfm.harness.metrics import score
+from dynfm.harness.protocol import Protocol, load_protocol
+from dynfm.harness.runner import ResultsFile, resolve_model, run_benchmark
+from dynfm.harness.submission import Submission, load_submission
+
+__all__ = [
+    "Protocol", "ResultsFile", "Submission", "load_protocol", "load_submission", "resolve_model",
+    "run_benchmark", "score",
+]

@@ -1,0 +1,83 @@
+"""``dynfm bench run``: run a protocol on one model and write its results folder.
+
+``dynfm bench run --model SPEC --protocol smoke`` writes
+``leaderboard/results/<name>/{submission.yaml,results.jsonl}``; a rerun resumes. ``SPEC`` is a
+built-in name (``lr``, ``fnn``, ``st``, ``fm-pre``, ``fm-ft``, ``persistence``, ``parrot``,
+``oracle``), ``path/to/model.py:ClassName``, ``package.module:ClassName`` or an entry point of
+group ``dynfm.models``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from dynfm.harness.submission import KINDS
+
+
+def _parse_bool(v: str) -> bool:
+    low = v.strip().lower()
+    if low in ("true", "yes", "1"):
+        return True
+    if low in ("false", "no", "0"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {v!r}")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.runner import BUILTINS, run_benchmark
+
+    protocol = load_protocol(args.protocol)
+    overrides = {}
+    if args.pretraining_data:
+        overrides["pretraining_data"] = args.pretraining_data
+    if args.trained_on_eval_data is not None:
+        overrides["trained_on_eval_data"] = args.trained_on_eval_data
+    if args.notes:
+        overrides["notes"] = args.notes
+    if args.code:
+        overrides["code"] = args.code
+    specs = list(BUILTINS) if args.model == "all" else [args.model]
+    if args.name and len(specs) > 1:
+        raise ValueError("--name applies to one model; not with --model all")
+    worst = 0
+    for spec in specs:
+        summary = run_benchmark(
+            spec, protocol, results_dir=args.results_dir, name=args.name, kind=args.kind,
+            datasets=args.datasets, engine=args.engine, workers=args.workers, address=args.address,
+            progress=not args.no_progress, retry_failed=args.retry_failed, submission_overrides=overrides,
+        )
+        print(summary)
+        if summary.counts.get("failed"):
+            worst = max(worst, 1)
+    if worst:
+        print("some runs failed: their records say why (status failed, field error); "
+              "fix the model and rerun with --retry-failed", file=sys.stderr)
+    return worst
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``run`` to ``dynfm bench``."""
+    p = subparsers.add_parser(
+        "run", help="run a benchmark protocol on a model (resumes an interrupted run)",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--model", required=True,
+                   help="built-in name, path/to/model.py:Class, package.module:Class, entry point, or 'all' built-ins")
+    p.add_argument("--protocol", default="smoke", help="smoke | quick | paper | path/to/protocol.yaml (default smoke)")
+    p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
+    p.add_argument("--engine", choices=("local", "ray"), default="local")
+    p.add_argument("--workers", type=int, default=1, help="local engine: runs in parallel (processes)")
+    p.add_argument("--address", default=None, help="ray engine: cluster address (default: a local Ray instance)")
+    p.add_argument("--results-dir", default="leaderboard/results", help="where <name>/results.jsonl goes")
+    p.add_argument("--name", help="submission name (default: the model's name)")
+    p.add_argument("--kind", choices=KINDS, help="submission kind when submission.yaml is written the first time")
+    p.add_argument("--pretraining-data", nargs="+", metavar="ID", help="submission.yaml pretraining_data")
+    p.add_argument("--trained-on-eval-data", type=_parse_bool, default=None, metavar="true|false",
+                   help="submission.yaml leakage flag (default false)")
+    p.add_argument("--code", help="submission.yaml code (URL or path of the model's code)")
+    p.add_argument("--notes", help="submission.yaml notes")
+    p.add_argument("--retry-failed", action="store_true", help="drop failed records and run them again")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)

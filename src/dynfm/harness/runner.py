@@ -1,0 +1,969 @@
+"""The benchmark runner: model × dataset × fraction × repeat, one JSON line per run.
+
+How a run is executed, and why:
+
+* **Data.** Repeat ``r`` of fraction ``f`` trains on the manifest's subset ``(f, r)`` —
+  ``dynfm.load_dataset(spec, "train", fraction=f, repeat=r)`` — with seed ``protocol.seed + r``,
+  so a rerun anywhere sees the same ids and the same seed. ``fit`` gets that subset and the
+  validation split; ``predict`` gets only the test windows' context states, context actions and
+  future actions (in batches of ``batch_size``), never a test state after the context. A
+  zero-shot model runs at fraction 0 and its ``fit`` gets empty sets (stats and card kept).
+* **Isolation and timeouts.** With ``--engine local`` each run's ``fit`` and ``predict`` execute
+  in a child process (``fork`` where the platform has it, so the loaded data is shared, not
+  copied); the parent enforces ``timeouts.fit_s`` and ``timeouts.predict_s`` separately and kills
+  a child that exceeds them. A thread cannot be killed, so a hanging model in a thread would
+  hang the matrix; a process can. A model that raises, hangs, dies, returns the wrong shape or
+  NaN is recorded as ``failed`` with the reason and the matrix goes on. ``--workers N`` runs N
+  such children at once. The parent never initializes CUDA, so children can.
+* **Ray.** ``--engine ray`` sends each run as a Ray task (``ray.init(address=...)`` for a
+  cluster, a local instance otherwise); the task loads its data on its worker and runs inline;
+  the driver enforces ``fit_s + predict_s`` per task and force-cancels (kills the worker of) a
+  task that exceeds it.
+* **Results.** Only the parent writes. Each record is one ``os.write`` of a complete line to a
+  file opened with ``O_APPEND``, followed by ``fsync``: a kill leaves at most one cut last line,
+  which the next run truncates (the fragment is kept in ``results.jsonl.cut``) before resuming.
+  Runs already recorded are skipped. A lock file (``.lock``, an OS-level ``flock`` released when
+  the process dies) makes a second runner on the same folder refuse instead of interleaving.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib
+import importlib.metadata
+import importlib.util
+import inspect
+import json
+import multiprocessing as mp
+import os
+import platform
+import random
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from multiprocessing.connection import wait as mp_wait
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynfm import __version__
+from dynfm.harness import metrics
+from dynfm.harness.protocol import DatasetEntry, Protocol
+from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
+from dynfm.harness.submission import Submission, load_submission
+
+RESULTS_FILE = "results.jsonl"
+LOCK_FILE = ".lock"
+BUILTINS = ("lr", "fnn", "st", "fm-pre", "fm-ft", "persistence", "parrot", "oracle")
+# Default submission kind of the built-in models; user models say it themselves (attribute
+# ``kind``) or on the command line (``--kind``).
+BUILTIN_KINDS = {
+    "lr": "from-scratch", "fnn": "from-scratch", "st": "from-scratch",
+    "fm-pre": "zero-shot", "fm-ft": "fine-tuned",
+    "persistence": "reference", "parrot": "reference", "oracle": "reference",
+}
+BUILTIN_PRETRAINING = {"fm-pre": ["rkhs-pretrain"], "fm-ft": ["rkhs-pretrain"]}
+STATUSES = ("ok", "failed", "not_applicable")
+
+
+class ModelSpecError(ValueError):
+    """A ``--model`` spec that cannot be turned into a Predictor; says what to write instead."""
+
+
+class RunnerLocked(RuntimeError):
+    """Another runner holds the results folder."""
+
+
+# ====================================================================== model specs
+@dataclass
+class ModelSpec:
+    """A resolved ``--model``: how to build the predictor, its default name and kind."""
+
+    spec: str
+    name: str
+    kind: str
+    factory: Callable[..., Any] = field(repr=False)
+    builtin: bool = False
+    zero_shot_attr: bool | None = None
+    pretraining_data: list[str] | None = None
+
+    def build(self, budget: dict[str, Any]) -> Any:
+        """Instantiate with the protocol's budget, keeping only kwargs the constructor accepts."""
+        return self.factory(**filter_kwargs(self.factory, budget, builtin=self.builtin))
+
+    def zero_shot(self, kind: str) -> bool:
+        """Runs at fraction 0: zero-shot submissions and references, unless the class says otherwise."""
+        if self.zero_shot_attr is not None:
+            return bool(self.zero_shot_attr)
+        return kind in ("zero-shot", "reference")
+
+
+def filter_kwargs(factory: Callable[..., Any], kwargs: dict[str, Any], *, builtin: bool = False) -> dict[str, Any]:
+    """The kwargs a constructor takes: all of them if it has ``**kwargs`` (or is a built-in getter)."""
+    if builtin or not kwargs:
+        return dict(kwargs)
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return dict(kwargs)
+    if any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values()):
+        return dict(kwargs)
+    return {k: v for k, v in kwargs.items() if k in sig.parameters}
+
+
+def _check_class(obj: Any, spec: str) -> None:
+    if not callable(obj):
+        raise ModelSpecError(f"--model {spec}: {obj!r} is not a class or factory")
+    if inspect.isclass(obj):
+        missing = [m for m in ("fit", "predict") if not callable(getattr(obj, m, None))]
+        if missing:
+            raise ModelSpecError(
+                f"--model {spec}: class {obj.__name__} has no {' and no '.join(missing)} method; a Predictor "
+                "needs fit(train, val, *, seed) and predict(x_ctx, u_ctx, u_future) -> [B, m, d_x]"
+            )
+
+
+def _load_file_module(path: Path) -> Any:
+    mod_name = "dynfm_submission_" + "".join(ch if ch.isalnum() else "_" for ch in str(path.resolve()))
+    if mod_name in sys.modules:
+        return sys.modules[mod_name]
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    if spec is None or spec.loader is None:
+        raise ModelSpecError(f"{path}: cannot be imported as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module  # so that dataclasses, pickling and spawn find it
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        del sys.modules[mod_name]
+        raise ModelSpecError(f"{path}: importing the model file failed: {type(exc).__name__}: {exc}") from exc
+    return module
+
+
+def _attr(module: Any, cls_name: str, where: str, spec: str) -> Any:
+    if not hasattr(module, cls_name):
+        classes = sorted(n for n, v in vars(module).items() if inspect.isclass(v) and not n.startswith("_")
+                         and getattr(v, "__module__", None) == module.__name__)
+        raise ModelSpecError(
+            f"--model {spec}: {where} has no {cls_name!r}; it defines: {', '.join(classes) or 'no classes'}")
+    return getattr(module, cls_name)
+
+
+def _model_name(obj: Any, fallback: str) -> str:
+    name = getattr(obj, "name", None)
+    if isinstance(name, str) and name and not isinstance(getattr(type(obj), "name", None), property):
+        return name
+    return fallback
+
+
+def resolve_model(spec: str) -> ModelSpec:
+    """``--model`` → `ModelSpec`: a built-in, ``file.py:Class``, ``package.module:Class`` or an entry point.
+
+    Errors are raised here, before any run starts: a file without ``:Class``, a missing class,
+    a class without ``predict`` — so that the user fixes the spec instead of reading a matrix of
+    identical failures.
+    """
+    spec = spec.strip()
+    if not spec:
+        raise ModelSpecError(
+            "--model is empty: give a built-in name, path/to/model.py:ClassName or package.module:ClassName")
+    if spec in BUILTINS:
+        from dynfm import models as _models
+
+        get = getattr(_models, "get", None)
+        if get is None:
+            raise ModelSpecError(f"--model {spec}: dynfm.models.get is not available in this installation")
+        return ModelSpec(spec=spec, name=spec, kind=BUILTIN_KINDS[spec],
+                         factory=lambda **kw: get(spec, **kw), builtin=True,
+                         pretraining_data=BUILTIN_PRETRAINING.get(spec))
+    path_part, sep, cls_name = spec.rpartition(":")
+    if not sep:
+        if spec.endswith(".py") or os.sep in spec or Path(spec).exists():
+            raise ModelSpecError(
+                f"--model {spec}: a file needs the class to use: write {spec}:ClassName"
+            )
+        return _resolve_entry_point(spec)
+    if not cls_name.isidentifier():
+        raise ModelSpecError(f"--model {spec}: {cls_name!r} after ':' is not a class name")
+    if path_part.endswith(".py") or os.sep in path_part:
+        path = Path(path_part)
+        if not path.exists():
+            raise ModelSpecError(f"--model {spec}: file {path} not found")
+        obj = _attr(_load_file_module(path), cls_name, str(path), spec)
+    else:
+        try:
+            module = importlib.import_module(path_part)
+        except ImportError as exc:
+            raise ModelSpecError(f"--model {spec}: cannot import module {path_part!r}: {exc}") from exc
+        obj = _attr(module, cls_name, f"module {path_part}", spec)
+    _check_class(obj, spec)
+    return _spec_from_obj(spec, obj, cls_name)
+
+
+def _resolve_entry_point(spec: str) -> ModelSpec:
+    eps = importlib.metadata.entry_points(group="dynfm.models")
+    for ep in eps:
+        if ep.name == spec:
+            obj = ep.load()
+            _check_class(obj, spec)
+            return _spec_from_obj(spec, obj, spec)
+    known = sorted({*BUILTINS, *(ep.name for ep in eps)})
+    raise ModelSpecError(
+        f"--model {spec}: not a built-in model or a `dynfm.models` entry point (known: {', '.join(known)}); "
+        "for your own class write path/to/model.py:ClassName or package.module:ClassName"
+    )
+
+
+def _spec_from_obj(spec: str, obj: Any, fallback: str) -> ModelSpec:
+    kind = getattr(obj, "kind", None)
+    if kind not in BUILTIN_KINDS.values():
+        kind = "from-scratch"
+    zs = getattr(obj, "zero_shot", None)
+    pre = getattr(obj, "pretraining_data", None)
+    if isinstance(pre, str):
+        pre = [pre]
+    return ModelSpec(spec=spec, name=_model_name(obj, fallback.lower()), kind=kind, factory=obj,
+                     zero_shot_attr=zs if isinstance(zs, bool) else None,
+                     pretraining_data=list(pre) if isinstance(pre, (list, tuple)) else None)
+
+
+# ====================================================================== results file
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+class ResultsFile:
+    """``results.jsonl``: appended one complete, fsynced line at a time; repaired on open."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def repair(self) -> int:
+        """Cut a last line that has no newline (a killed write); returns the bytes removed.
+
+        The fragment is appended to ``results.jsonl.cut`` for inspection, never silently lost.
+        Every complete line stays byte-for-byte as it was.
+        """
+        if not self.path.exists():
+            return 0
+        data = self.path.read_bytes()
+        if not data or data.endswith(b"\n"):
+            return 0
+        keep = data.rfind(b"\n") + 1
+        with open(self.path.with_name(self.path.name + ".cut"), "ab") as fh:
+            fh.write(data[keep:] + b"\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        with open(self.path, "r+b") as fh:
+            fh.truncate(keep)
+            fh.flush()
+            os.fsync(fh.fileno())
+        return len(data) - keep
+
+    def read(self) -> list[dict[str, Any]]:
+        """All records; a complete line that is not JSON is an error naming its line number."""
+        if not self.path.exists():
+            return []
+        out = []
+        with open(self.path, encoding="utf-8") as fh:
+            for i, line in enumerate(fh, 1):
+                if not line.strip():
+                    continue
+                if not line.endswith("\n"):
+                    raise ValueError(
+                        f"{self.path}: line {i} is cut (no newline); a rerun of `dynfm bench run` repairs it")
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    raise ValueError(f"{self.path}: line {i} is not valid JSON ({exc.msg})") from exc
+                if not isinstance(rec, dict):
+                    raise ValueError(f"{self.path}: line {i} is not a JSON object")
+                out.append(rec)
+        return out
+
+    def append(self, record: dict[str, Any]) -> None:
+        """One ``write`` of one whole line with ``O_APPEND``, then ``fsync``: no torn records."""
+        line = (json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n").encode("utf-8")
+        new = not self.path.exists()
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            view = memoryview(line)
+            while view:
+                n = os.write(fd, view)
+                view = view[n:]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        if new:
+            _fsync_dir(self.path.parent)
+
+    def rewrite(self, records: Iterable[dict[str, Any]]) -> None:
+        """Replace the file atomically (temp + rename): used to drop failed runs for a retry."""
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            for r in records:
+                fh.write(json.dumps(r, allow_nan=False, separators=(",", ":")) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(self.path)
+        _fsync_dir(self.path.parent)
+
+
+def run_key(rec: dict[str, Any]) -> tuple:
+    """What makes a run unique within a submission."""
+    return (rec.get("protocol"), rec.get("model"), rec.get("dataset"), rec.get("preset"),
+            round(float(rec.get("fraction", -1)), 6), int(rec.get("repeat", -1)))
+
+
+class FolderLock:
+    """An exclusive, non-blocking lock on a results folder (``flock`` via `filelock`)."""
+
+    def __init__(self, folder: Path) -> None:
+        import filelock
+
+        self.path = folder / LOCK_FILE
+        self._lock = filelock.FileLock(str(self.path), timeout=0)
+        self._timeout = filelock.Timeout
+
+    def __enter__(self) -> FolderLock:
+        try:
+            self._lock.acquire()
+        except self._timeout:
+            raise RunnerLocked(
+                f"{self.path.parent}: another `dynfm bench run` is writing this results folder "
+                f"(lock {self.path} is held); wait for it to finish or use another --results-dir"
+            ) from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._lock.release()
+
+
+# ====================================================================== host and data
+_HOST_CPU: str | None = None
+
+
+def cpu_name() -> str:
+    global _HOST_CPU
+    if _HOST_CPU is None:
+        name = ""
+        try:
+            for line in Path("/proc/cpuinfo").read_text().splitlines():
+                if line.lower().startswith("model name"):
+                    name = line.split(":", 1)[1].strip()
+                    break
+        except OSError:
+            pass
+        _HOST_CPU = f"{name or platform.processor() or platform.machine()} x{os.cpu_count()}"
+    return _HOST_CPU
+
+
+def gpu_name() -> str | None:
+    """The GPU a run used — asked only in the process that ran the model (never the parent)."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return None
+    try:
+        if torch.cuda.is_initialized() or torch.cuda.is_available():
+            return str(torch.cuda.get_device_name(0))
+    except Exception:  # noqa: BLE001 - a broken driver must not fail the run
+        return None
+    return None
+
+
+@dataclass
+class Cell:
+    """One run of the matrix."""
+
+    dataset: DatasetEntry
+    fraction: float
+    repeat: int
+    seed: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.dataset.key} f={self.fraction:g} r={self.repeat}"
+
+
+@dataclass
+class RunData:
+    """What one run needs: the training subset, validation, the test inputs and (parent only) truth."""
+
+    train: Any
+    val: Any
+    x_ctx: np.ndarray
+    u_ctx: np.ndarray
+    u_future: np.ndarray
+    x_future: np.ndarray
+    params: list[str] | None
+    meta: dict[str, Any]
+    x_std: list[float]
+    dataset_sha256: str | None
+
+
+def _load(spec: str, split: str, **kw: Any) -> Any:
+    import dynfm
+
+    loader = getattr(dynfm, "load_dataset", None)
+    if loader is None:  # the data layer keeps it in dynfm.data.api
+        from dynfm.data.api import load_dataset as loader
+    return loader(spec, split=split, **kw)
+
+
+def manifest_sha256(ts: Any, d: DatasetEntry) -> str | None:
+    """sha256 of the manifest.json the data came from (the loader puts it in the set's meta)."""
+    sha = (getattr(ts, "meta", {}) or {}).get("manifest_sha256")
+    if sha:
+        return str(sha)
+    return current_dataset_sha256(d.id, d.preset)
+
+
+def current_dataset_sha256(spec: str, preset: str | None) -> str | None:
+    """sha256 of the current manifest of a dataset (built one for a preset); None if unknown."""
+    import hashlib
+
+    try:
+        from dynfm.data import api
+
+        man = api.open_manifest(spec, preset=preset, build=False, progress=False)
+        if getattr(man, "sha256", None):
+            return str(man.sha256)
+        return hashlib.sha256(Path(man.path).read_bytes()).hexdigest()
+    except (ImportError, AttributeError, FileNotFoundError, KeyError):
+        pass
+    if preset:
+        return None
+    try:
+        from dynfm.data import registry
+
+        path = registry.resolve(spec).published_manifest
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except (ImportError, AttributeError, FileNotFoundError, KeyError, ValueError):
+        return None
+
+
+class DataCache:
+    """Per-process cache of test and validation splits (loaded once per dataset)."""
+
+    def __init__(self, loader: Callable[..., Any] = _load, progress: bool = False) -> None:
+        self.loader = loader
+        self.progress = progress
+        self._splits: dict[tuple, Any] = {}
+
+    def _kw(self, d: DatasetEntry) -> dict[str, Any]:
+        kw: dict[str, Any] = {"preset": d.preset} if d.preset else {}
+        if self.loader is _load:
+            kw["progress"] = self.progress
+        return kw
+
+    def split(self, d: DatasetEntry, split: str) -> Any:
+        key = (d.key, split)
+        if key not in self._splits:
+            self._splits[key] = self.loader(d.id, split, **self._kw(d))
+        return self._splits[key]
+
+    def run_data(self, protocol: Protocol, cell: Cell, *, zero_shot: bool) -> RunData:
+        d = cell.dataset
+        test = self.split(d, "test")
+        val = self.split(d, "val")
+        if zero_shot or cell.fraction == 0:
+            train, val_fit = test.subset([]), val.subset([])
+        else:
+            train = self.loader(d.id, "train", fraction=cell.fraction, repeat=cell.repeat, **self._kw(d))
+            val_fit = val
+        x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
+        n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
+        stats = getattr(test, "stats", None) or {}
+        x_std = stats.get("x_std") or np.asarray(test.x, dtype=np.float64).reshape(-1, test.d_x).std(0).tolist()
+        return RunData(
+            train=train, val=val_fit,
+            x_ctx=np.ascontiguousarray(x_ctx[:n]), u_ctx=np.ascontiguousarray(u_ctx[:n]),
+            u_future=np.ascontiguousarray(u_fut[:n]), x_future=np.ascontiguousarray(x_fut[:n]),
+            params=list(test.params[:n]), meta=dict(getattr(test, "meta", {}) or {}),
+            x_std=list(x_std), dataset_sha256=manifest_sha256(test, d),
+        )
+
+
+# ====================================================================== one run
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(seed)
+
+
+def _count_params(model: Any) -> int | None:
+    n = getattr(model, "n_params", None)
+    if isinstance(n, (int, np.integer)) and not isinstance(n, bool):
+        return int(n)
+    params = getattr(model, "parameters", None)
+    if callable(params):
+        try:
+            return int(sum(int(p.numel()) for p in params()))
+        except Exception:  # noqa: BLE001
+            return None
+    return None
+
+
+def _short_tb(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}"[:2000]
+
+
+def fit_predict(
+    model_spec: ModelSpec, budget: dict[str, Any], data: RunData, seed: int, batch_size: int,
+    emit: Callable[..., None], threads: int | None = None,
+) -> None:
+    """Build the model, check it applies, fit, predict in batches; report each phase via ``emit``.
+
+    Events: ``("not_applicable", reason)``, ``("fit_done", fit_s, n_params)``,
+    ``("result", pred, predict_s, n_params, gpu)``, ``("error", phase, message)``.
+    Runs in the child process (local engine) or inline in a Ray worker.
+    """
+    phase = "init"
+    try:
+        torch = sys.modules.get("torch")
+        if threads and torch is not None:
+            torch.set_num_threads(threads)
+        _seed_everything(seed)
+        model = model_spec.build(budget)
+        applies = getattr(model, "applies_to", None)
+        if callable(applies) and not applies(dict(data.meta)):
+            emit("not_applicable", f"{getattr(model, 'name', model_spec.name)}.applies_to returned False "
+                                   f"for {data.meta.get('dataset', 'this dataset')}")
+            return
+        phase = "fit"
+        t0 = time.perf_counter()
+        model.fit(data.train, data.val, seed=seed)
+        fit_s = time.perf_counter() - t0
+        n_params = _count_params(model)
+        emit("fit_done", fit_s, n_params)
+        phase = "predict"
+        needs_params = bool(getattr(model, "needs_params", False))
+        b_total, m, d_x = data.x_future.shape
+        out = np.empty((b_total, m, d_x), dtype=np.float32)
+        t0 = time.perf_counter()
+        for s in range(0, b_total, batch_size):
+            e = min(b_total, s + batch_size)
+            args = (data.x_ctx[s:e].copy(), data.u_ctx[s:e].copy(), data.u_future[s:e].copy())
+            pred = model.predict(*args, params=data.params[s:e]) if needs_params else model.predict(*args)
+            arr = np.asarray(pred)
+            if arr.shape != (e - s, m, d_x):
+                raise metrics.PredictionError(
+                    f"predict returned shape {tuple(arr.shape)} for a batch of {e - s} windows, "
+                    f"expected [B, m, d_x] = [{e - s}, {m}, {d_x}]")
+            out[s:e] = metrics.check_prediction(arr, (e - s, m, d_x))
+        predict_s = time.perf_counter() - t0
+        emit("result", out, predict_s, _count_params(model) or n_params, gpu_name())
+    except BaseException as exc:  # noqa: BLE001 - the run fails, the matrix goes on
+        emit("error", phase, _short_tb(exc))
+
+
+def _child_entry(conn: Any, model_spec_str: str, model_spec: ModelSpec | None, budget: dict[str, Any],
+                 data: RunData, seed: int, batch_size: int, threads: int | None) -> None:
+    """Child process: resolve the model (cheap under fork: modules are already imported), run."""
+    try:
+        spec = model_spec if model_spec is not None else resolve_model(model_spec_str)
+    except BaseException as exc:  # noqa: BLE001
+        conn.send(("error", "init", _short_tb(exc)))
+        return
+
+    def emit(*msg: Any) -> None:
+        conn.send(msg)
+
+    fit_predict(spec, budget, data, seed, batch_size, emit, threads)
+    conn.close()
+
+
+# ====================================================================== records
+def _round_list(a: np.ndarray) -> list:
+    return np.vectorize(lambda v: float(f"{v:.6g}"), otypes=[float])(np.asarray(a, dtype=np.float64)).tolist()
+
+
+def make_record(
+    *, name: str, protocol: Protocol, cell: Cell, data: RunData | None, status: str,
+    error: str | None = None, fit_s: float | None = None, predict_s: float | None = None,
+    n_params: int | None = None, pred: np.ndarray | None = None, gpu: str | None = None,
+    dataset_sha256: str | None = None,
+) -> dict[str, Any]:
+    """A results line as DESIGN.md "Results" defines it (plus provenance the leaderboard uses)."""
+    d = cell.dataset
+    rec: dict[str, Any] = {
+        "model": name,
+        "dataset": d.id,
+        "preset": d.preset,
+        "dataset_sha256": dataset_sha256 if data is None else data.dataset_sha256,
+        "protocol": protocol.name,
+        "protocol_sha256": protocol.sha256,
+        "fraction": float(cell.fraction),
+        "repeat": int(cell.repeat),
+        "seed": int(cell.seed),
+        "c": protocol.c,
+        "m": protocol.m,
+        "n_test": None if data is None else int(data.x_future.shape[0]),
+        "mse": None, "nmse": None, "mse_per_step": None,
+        "fit_seconds": None if fit_s is None else round(float(fit_s), 4),
+        "predict_seconds": None if predict_s is None else round(float(predict_s), 4),
+        "n_params": n_params,
+        "status": status,
+        "error": error,
+        "dynfm_version": __version__,
+        "host": cpu_name() + (f" + {gpu}" if gpu else ""),
+        "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+    if status == "ok" and pred is not None and data is not None:
+        try:
+            sc = metrics.score(pred, data.x_future, data.x_std)
+        except metrics.PredictionError as exc:
+            rec.update(status="failed", error=f"PredictionError: {exc}")
+            return rec
+        if not all(np.isfinite([sc["mse"], sc["nmse"], *sc["mse_per_step"]])):
+            rec.update(status="failed", error="the prediction diverged: its MSE overflows to inf")
+            return rec
+        rec.update(sc)
+        w = protocol.example_window
+        if cell.repeat == 0 and 0 <= w < data.x_future.shape[0]:
+            rec["example"] = {
+                "window": w,
+                "x_ctx": _round_list(data.x_ctx[w]),
+                "x_true": _round_list(data.x_future[w]),
+                "x_pred": _round_list(pred[w]),
+                "u": _round_list(np.concatenate([data.u_ctx[w], data.u_future[w]])),
+            }
+    return rec
+
+
+# ====================================================================== engines
+@dataclass
+class _Job:
+    cell: Cell
+    data: RunData
+    proc: Any
+    conn: Any
+    deadline: float
+    phase: str = "fit"
+    fit_s: float | None = None
+    n_params: int | None = None
+    t_start: float = 0.0
+
+
+def _mp_context() -> Any:
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+def _finish_job(
+    job: _Job, msg: tuple | None, *, name: str, protocol: Protocol, why: str | None = None
+) -> dict[str, Any]:
+    common = dict(name=name, protocol=protocol, cell=job.cell, data=job.data)
+    if msg is None:
+        return make_record(**common, status="failed", error=why, fit_s=job.fit_s, n_params=job.n_params)
+    kind = msg[0]
+    if kind == "not_applicable":
+        return make_record(**common, status="not_applicable", error=msg[1])
+    if kind == "error":
+        return make_record(**common, status="failed", error=f"{msg[1]}: {msg[2]}", fit_s=job.fit_s,
+                           n_params=job.n_params)
+    _, pred, predict_s, n_params, gpu = msg
+    return make_record(**common, status="ok", fit_s=job.fit_s, predict_s=predict_s, n_params=n_params,
+                       pred=pred, gpu=gpu)
+
+
+def run_local(
+    model: ModelSpec, protocol: Protocol, cells: list[Cell], *, name: str, zero_shot: bool,
+    workers: int, on_record: Callable[[dict[str, Any]], None], on_start: Callable[[Cell], None],
+    cache: DataCache,
+) -> None:
+    """N child processes at a time; each run's fit and predict are killed at their deadlines."""
+    ctx = _mp_context()
+    pass_spec = model if ctx.get_start_method() == "fork" else None
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    budget = protocol.budget(model.name if model.builtin else name)
+    queue = list(cells)
+    running: list[_Job] = []
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                cell = queue.pop(0)
+                on_start(cell)
+                data = cache.run_data(protocol, cell, zero_shot=zero_shot)
+                parent_conn, child_conn = ctx.Pipe(duplex=False)
+                proc = ctx.Process(
+                    target=_child_entry,
+                    args=(child_conn, model.spec, pass_spec, budget, data, cell.seed, protocol.batch_size, threads),
+                    daemon=False,  # a model may start its own worker processes
+                )
+                proc.start()
+                child_conn.close()
+                now = time.monotonic()
+                running.append(_Job(cell, data, proc, parent_conn, deadline=now + protocol.fit_timeout_s, t_start=now))
+            timeout = max(0.0, min(j.deadline for j in running) - time.monotonic())
+            ready = mp_wait([j.conn for j in running], timeout=min(timeout, 1.0))
+            now = time.monotonic()
+            for job in list(running):
+                done_msg: tuple | None = None
+                why: str | None = None
+                finished = False
+                if job.conn in ready:
+                    try:
+                        msg = job.conn.recv()
+                    except (EOFError, OSError):
+                        job.proc.join(5)
+                        code = job.proc.exitcode
+                        why = (f"{job.phase}: the model process died (exit code {code}"
+                               f"{', killed by signal ' + str(-code) if code is not None and code < 0 else ''})")
+                        finished = True
+                    else:
+                        if msg[0] == "fit_done":
+                            job.fit_s, job.n_params = msg[1], msg[2]
+                            job.phase = "predict"
+                            job.deadline = now + protocol.predict_timeout_s
+                        else:
+                            done_msg, finished = msg, True
+                elif now >= job.deadline:
+                    limit = protocol.fit_timeout_s if job.phase == "fit" else protocol.predict_timeout_s
+                    why = (f"{job.phase}: timed out after {limit:g} s "
+                           f"(timeouts.{job.phase}_s of protocol {protocol.name})")
+                    finished = True
+                if finished:
+                    _stop(job)
+                    running.remove(job)
+                    on_record(_finish_job(job, done_msg, name=name, protocol=protocol, why=why))
+    finally:
+        for job in running:
+            _stop(job)
+
+
+def _stop(job: _Job) -> None:
+    try:
+        job.conn.close()
+    except OSError:
+        pass
+    if job.proc.is_alive():
+        job.proc.join(0.5)
+    if job.proc.is_alive():
+        job.proc.kill()
+        job.proc.join(5)
+
+
+_RAY_CACHE: DataCache | None = None
+
+
+def _ray_task(model_spec_str: str, name: str, protocol: Protocol, cell: Cell, zero_shot: bool,
+              budget: dict[str, Any]) -> dict[str, Any]:
+    """A Ray task: load its data on the worker (cached per worker process), run inline, score."""
+    global _RAY_CACHE
+    if _RAY_CACHE is None:
+        _RAY_CACHE = DataCache()
+    data = _RAY_CACHE.run_data(protocol, cell, zero_shot=zero_shot)
+    events: list[tuple] = []
+    try:
+        spec = resolve_model(model_spec_str)
+    except ModelSpecError as exc:
+        events.append(("error", "init", str(exc)))
+    else:
+        fit_predict(spec, budget, data, cell.seed, protocol.batch_size, lambda *m: events.append(m), threads=1)
+    fit_s = n_params = None
+    final: tuple | None = None
+    for ev in events:
+        if ev[0] == "fit_done":
+            fit_s, n_params = ev[1], ev[2]
+        else:
+            final = ev
+    job = _Job(cell, data, None, None, 0.0, fit_s=fit_s, n_params=n_params)
+    return _finish_job(job, final, name=name, protocol=protocol, why="the run produced no result")
+
+
+def run_ray(
+    model: ModelSpec, protocol: Protocol, cells: list[Cell], *, name: str, zero_shot: bool,
+    address: str | None, on_record: Callable[[dict[str, Any]], None], on_start: Callable[[Cell], None],
+    cache: DataCache, num_cpus: int | None = None,
+) -> None:
+    """Ray tasks, at most one per CPU in flight so that a task's deadline counts from its start."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("--engine ray needs Ray: pip install 'dynfm[distributed]'") from exc
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+    budget = protocol.budget(model.name if model.builtin else name)
+    limit = protocol.fit_timeout_s + protocol.predict_timeout_s
+    queue = list(cells)
+    inflight: dict[Any, tuple[Cell, float]] = {}
+    while queue or inflight:
+        while queue and len(inflight) < slots:
+            cell = queue.pop(0)
+            on_start(cell)
+            ref = remote.remote(model.spec, name, protocol, cell, zero_shot, budget)
+            inflight[ref] = (cell, time.monotonic())
+        ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+        for ref in ready:
+            cell, _t = inflight.pop(ref)
+            try:
+                rec = ray.get(ref)
+            except Exception as exc:  # noqa: BLE001 - a dead worker fails this run only
+                rec = make_record(name=name, protocol=protocol, cell=cell, data=None, status="failed",
+                                  error=f"ray task failed: {_short_tb(exc)}",
+                                  dataset_sha256=_sha_for(cache, cell.dataset))
+            on_record(rec)
+        now = time.monotonic()
+        for ref, (cell, t0) in list(inflight.items()):
+            if now - t0 > limit:
+                ray.cancel(ref, force=True)
+                inflight.pop(ref)
+                on_record(make_record(
+                    name=name, protocol=protocol, cell=cell, data=None, status="failed",
+                    error=f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray engine)",
+                    dataset_sha256=_sha_for(cache, cell.dataset)))
+
+
+def _sha_for(cache: DataCache, d: DatasetEntry) -> str | None:
+    try:
+        return manifest_sha256(cache.split(d, "test"), d)
+    except Exception:  # noqa: BLE001
+        return None
+
+
+# ====================================================================== the matrix
+@dataclass
+class RunSummary:
+    folder: Path
+    total: int
+    skipped: int
+    counts: dict[str, int]
+    repaired_bytes: int
+    seconds: float
+
+    def __str__(self) -> str:
+        c = ", ".join(f"{v} {k}" for k, v in self.counts.items() if v) or "nothing new"
+        rep = f"; repaired a cut last line ({self.repaired_bytes} bytes)" if self.repaired_bytes else ""
+        return (f"{self.folder / RESULTS_FILE}: {self.total} runs in the matrix, {self.skipped} already done, "
+                f"{c} in {self.seconds:.1f} s{rep}")
+
+
+def prepare_submission(folder: Path, model: ModelSpec, *, name: str, kind: str | None,
+                       overrides: dict[str, Any]) -> Submission:
+    """Use the folder's submission.yaml if there is one (validated), else write it from defaults."""
+    path = folder / SUBMISSION_FILE
+    if path.exists():
+        sub = load_submission(path)
+        if sub.name != name:
+            raise ValueError(f"{path}: field 'name' is {sub.name!r} but the results folder is for {name!r}")
+        if kind and kind != sub.kind:
+            raise ValueError(f"{path}: field 'kind' is {sub.kind!r} but --kind {kind} was given; edit one of them")
+        return sub
+    from dynfm.harness.submission import parse_submission
+
+    raw = {
+        "name": name,
+        "kind": kind or model.kind,
+        "pretraining_data": overrides.get("pretraining_data", model.pretraining_data),
+        "trained_on_eval_data": bool(overrides.get("trained_on_eval_data", False)),
+        "n_params": None,
+        "code": overrides.get("code") or (model.spec if not model.builtin else f"dynfm built-in `{model.spec}`"),
+        "notes": overrides.get("notes", ""),
+    }
+    sub = parse_submission(raw, str(path))
+    sub.save(path)
+    return sub
+
+
+def run_benchmark(
+    model_spec: str, protocol: Protocol, *, results_dir: str | Path = "leaderboard/results",
+    name: str | None = None, kind: str | None = None, datasets: list[str] | None = None,
+    engine: str = "local", workers: int = 1, address: str | None = None, progress: bool = True,
+    retry_failed: bool = False, submission_overrides: dict[str, Any] | None = None,
+    loader: Callable[..., Any] | None = None, ray_num_cpus: int | None = None,
+) -> RunSummary:
+    """Run (or resume) the protocol's matrix for one model; returns what was done.
+
+    ``loader(spec, split, **kw)`` replaces ``dynfm.load_dataset`` (tests, custom data sources).
+    """
+    t_begin = time.monotonic()
+    model = resolve_model(model_spec)
+    name = name or model.name
+    folder = Path(results_dir) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    with FolderLock(folder):
+        sub = prepare_submission(folder, model, name=name, kind=kind, overrides=submission_overrides or {})
+        zero_shot = model.zero_shot(sub.kind)
+        rf = ResultsFile(folder / RESULTS_FILE)
+        repaired = rf.repair()
+        records = rf.read()
+        for i, r in enumerate(records, 1):
+            if r.get("protocol") == protocol.name and r.get("protocol_sha256") != protocol.sha256:
+                raise ValueError(
+                    f"{rf.path}: line {i} was run under protocol {protocol.name} with hash {r.get('protocol_sha256')}, "
+                    f"but {protocol.path} now hashes to {protocol.sha256}; scores of different protocol versions "
+                    "are not comparable: move the old results away or use another --results-dir")
+        if retry_failed and any(r.get("status") == "failed" for r in records):
+            records = [r for r in records if r.get("status") != "failed"]
+            rf.rewrite(records)
+        done = {run_key(r) for r in records}
+        cells = [Cell(d, f, r, protocol.seed + r) for d, f, r in protocol.cells(zero_shot, datasets)]
+        if datasets and not cells:
+            raise KeyError(f"--datasets {datasets}: none of them is in protocol {protocol.name} "
+                           f"({', '.join(d.key for d in protocol.datasets)})")
+        pending = [c for c in cells if (protocol.name, name, c.dataset.id, c.dataset.preset,
+                                        round(c.fraction, 6), c.repeat) not in done]
+        counts = dict.fromkeys(STATUSES, 0)
+        cache = DataCache(loader or _load, progress=progress)
+        # load (and build where missing) every test and validation split before the bar starts
+        for d in {c.dataset.key: c.dataset for c in pending}.values():
+            cache.split(d, "test")
+            cache.split(d, "val")
+
+        bar = None
+        if progress and pending:
+            from tqdm import tqdm
+
+            tqdm.monitor_interval = 0  # no monitor thread: the runner forks
+            bar = tqdm(total=len(pending), desc=f"{name} [{protocol.name}]", unit="run", dynamic_ncols=True)
+
+        def on_start(cell: Cell) -> None:
+            if bar is not None:
+                bar.set_postfix_str(cell.label, refresh=True)
+
+        def on_record(rec: dict[str, Any]) -> None:
+            rf.append(rec)
+            counts[rec["status"]] = counts.get(rec["status"], 0) + 1
+            if bar is not None:
+                bar.update(1)
+                if rec["status"] == "failed":
+                    bar.write(f"failed: {name} {rec['dataset']} f={rec['fraction']:g} r={rec['repeat']}: "
+                              f"{rec['error']}")
+
+        try:
+            if not pending:
+                pass
+            elif engine == "local":
+                run_local(model, protocol, pending, name=name, zero_shot=zero_shot, workers=max(1, workers),
+                          on_record=on_record, on_start=on_start, cache=cache)
+            elif engine == "ray":
+                run_ray(model, protocol, pending, name=name, zero_shot=zero_shot, address=address,
+                        on_record=on_record, on_start=on_start, cache=cache, num_cpus=ray_num_cpus)
+            else:
+                raise ValueError(f"--engine {engine!r}: expected local or ray")
+        finally:
+            if bar is not None:
+                bar.close()
+        return RunSummary(folder=folder, total=len(cells), skipped=len(cells) - len(pending), counts=counts,
+                          repaired_bytes=repaired, seconds=time.monotonic() - t_begin)

@@ -1,0 +1,221 @@
+"""The runner: matrix, records, resume, repair, lock, failures, engines."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynfm.harness.protocol import load_protocol
+from dynfm.harness.runner import (
+    FolderLock,
+    ModelSpecError,
+    ResultsFile,
+    RunnerLocked,
+    resolve_model,
+    run_benchmark,
+)
+from test_harness_toys import toy_loader, write_protocol, write_user_model
+
+TOYS = str(Path(__file__).with_name("test_harness_toys.py"))
+RECORD_FIELDS = {"model", "dataset", "dataset_sha256", "protocol", "fraction", "repeat", "seed", "c", "m",
+                 "mse", "nmse", "mse_per_step", "fit_seconds", "predict_seconds", "n_params", "status",
+                 "dynfm_version", "host"}
+
+
+def run(tmp_path: Path, cls: str, **kw):  # noqa: ANN201
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    proto = load_protocol(write_protocol(tmp_path, **kw.pop("proto", {})))
+    return run_benchmark(f"{TOYS}:{cls}", proto, results_dir=tmp_path / "results", progress=False,
+                         loader=toy_loader, **kw), proto
+
+
+def records(tmp_path: Path, name: str) -> list[dict]:
+    return ResultsFile(tmp_path / "results" / name / "results.jsonl").read()
+
+
+def test_matrix_records_and_metrics(tmp_path: Path) -> None:
+    summary, proto = run(tmp_path, "Good")
+    recs = records(tmp_path, "good")
+    assert summary.total == 2 * 2 * 2 and summary.counts["ok"] == 8
+    assert len(recs) == 8
+    keys = {(r["dataset"], r["fraction"], r["repeat"]) for r in recs}
+    assert keys == {(d, f, r) for d in ("toy-a@v1", "toy-b@v1") for f in (0.25, 1.0) for r in (0, 1)}
+    for r in recs:
+        assert RECORD_FIELDS <= set(r)
+        assert r["status"] == "ok" and r["protocol_sha256"] == proto.sha256
+        assert r["seed"] == r["repeat"] and r["c"] == 6 and r["m"] == 6 and r["n_test"] == 20
+        assert len(r["mse_per_step"]) == 6
+        assert np.isclose(np.mean(r["mse_per_step"]), r["mse"])
+        assert r["n_params"] == 2
+    # the record's mse is the paper's definition, recomputed here from scratch
+    from test_harness_toys import Good
+
+    rec = next(r for r in recs if r["dataset"] == "toy-a@v1" and r["fraction"] == 1.0 and r["repeat"] == 0)
+    model = Good(scale=1.0)
+    model.fit(toy_loader("toy-a@v1", "train", fraction=1.0), toy_loader("toy-a@v1", "val"), seed=0)
+    test = toy_loader("toy-a@v1", "test")
+    xc, uc, uf, xf = test.windows(6, 6)
+    pred = model.predict(xc, uc, uf)
+    want = float(np.mean(np.sum((pred - xf) ** 2, axis=-1)))
+    assert rec["mse"] == pytest.approx(want, rel=1e-5)
+    assert rec["example"]["window"] == 0 and np.asarray(rec["example"]["x_pred"]).shape == (6, 2)
+    # different subsets per repeat at a fraction < 1: different scores
+    r0, r1 = (next(r for r in recs if r["dataset"] == "toy-a@v1" and r["fraction"] == 0.25 and r["repeat"] == i)
+              for i in (0, 1))
+    assert r0["mse"] != r1["mse"]
+    sub = (tmp_path / "results" / "good" / "submission.yaml").read_text()
+    assert "kind: from-scratch" in sub and "trained_on_eval_data: false" in sub
+
+
+def test_zero_shot_runs_at_fraction_zero_with_empty_training_data(tmp_path: Path) -> None:
+    summary, _ = run(tmp_path, "ZeroShot")
+    recs = records(tmp_path, "zs")
+    assert summary.counts["ok"] == 2
+    assert {(r["dataset"], r["fraction"], r["repeat"]) for r in recs} == {("toy-a@v1", 0.0, 0), ("toy-b@v1", 0.0, 0)}
+
+
+def test_resume_skips_finished_runs(tmp_path: Path) -> None:
+    run(tmp_path, "Good", datasets=["toy-a@v1"])
+    assert len(records(tmp_path, "good")) == 4
+    summary, _ = run(tmp_path, "Good")
+    assert summary.skipped == 4 and summary.counts["ok"] == 4
+    recs = records(tmp_path, "good")
+    assert len(recs) == 8 and len({(r["dataset"], r["fraction"], r["repeat"]) for r in recs}) == 8
+    summary, _ = run(tmp_path, "Good")
+    assert summary.skipped == 8 and sum(summary.counts.values()) == 0
+
+
+def test_cut_last_line_is_repaired_without_losing_other_lines(tmp_path: Path) -> None:
+    run(tmp_path, "Good", datasets=["toy-a@v1"])
+    path = tmp_path / "results" / "good" / "results.jsonl"
+    lines = path.read_bytes().splitlines(keepends=True)
+    # a kill in the middle of the last write: its line loses its tail and newline
+    path.write_bytes(b"".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])
+    with pytest.raises(ValueError, match="line 4 is cut"):
+        ResultsFile(path).read()
+    summary, _ = run(tmp_path, "Good", datasets=["toy-a@v1"])
+    assert summary.repaired_bytes > 0 and summary.counts["ok"] == 1
+    after = path.read_bytes().splitlines(keepends=True)
+    assert after[:3] == lines[:3]  # the complete lines are untouched, byte for byte
+    assert len(after) == 4 and json.loads(after[3])["repeat"] == json.loads(lines[3])["repeat"]
+    assert (path.parent / "results.jsonl.cut").exists()
+
+
+def test_a_second_runner_on_the_same_folder_refuses(tmp_path: Path) -> None:
+    folder = tmp_path / "results" / "good"
+    folder.mkdir(parents=True)
+    # the first runner is another process holding the lock
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from pathlib import Path; from dynfm.harness.runner import FolderLock\n"
+         "with FolderLock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(30)", str(folder)],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(RunnerLocked, match="another `dynfm bench run`"):
+            run(tmp_path, "Good")
+        assert not (folder / "results.jsonl").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    with FolderLock(folder):  # released when its holder died
+        pass
+
+
+@pytest.mark.parametrize(
+    ("cls", "error"),
+    [
+        ("WrongShape", r"predict: PredictionError: predict returned shape \(7, 6, 3\).*\[7, 6, 2\]"),
+        ("ReturnsNaN", "predict: PredictionError: predict returned NaN values in 1 of 7 windows"),
+        ("Raises", "fit: RuntimeError: deliberate failure in fit"),
+        ("Dies", r"the model process died \(exit code 3"),
+    ],
+)
+def test_bad_models_fail_with_the_reason_and_the_matrix_goes_on(tmp_path: Path, cls: str, error: str) -> None:
+    summary, _ = run(tmp_path, cls, datasets=["toy-a@v1"], proto={"repeats": 1})
+    recs = records(tmp_path, cls.lower() if cls != "ReturnsNaN" else "nans")
+    assert summary.counts["failed"] == 2 and len(recs) == 2
+    for r in recs:
+        assert r["status"] == "failed" and r["mse"] is None
+        assert r["error"] and __import__("re").search(error, r["error"]), r["error"]
+
+
+def test_a_hanging_model_times_out(tmp_path: Path) -> None:
+    t0 = time.monotonic()
+    summary, _ = run(tmp_path, "Hangs", datasets=["toy-a@v1"],
+                     proto={"repeats": 1, "fractions": "[1.0]", "timeouts": "{fit_s: 5, predict_s: 1}"})
+    assert time.monotonic() - t0 < 20
+    (rec,) = records(tmp_path, "hangs")
+    assert rec["status"] == "failed" and "predict: timed out after 1 s" in rec["error"]
+    assert rec["fit_seconds"] is not None  # fit finished before predict hung
+
+
+def test_failure_on_one_dataset_does_not_stop_the_others(tmp_path: Path) -> None:
+    summary, _ = run(tmp_path, "FlakyOnB", proto={"repeats": 1}, workers=2)
+    recs = records(tmp_path, "flaky")
+    st = {(r["dataset"], r["fraction"]): r["status"] for r in recs}
+    assert st == {("toy-a@v1", 0.25): "ok", ("toy-a@v1", 1.0): "ok",
+                  ("toy-b@v1", 0.25): "failed", ("toy-b@v1", 1.0): "failed"}
+    # --retry-failed drops the failed lines and runs them again (still failing: same count)
+    summary, _ = run(tmp_path, "FlakyOnB", proto={"repeats": 1}, retry_failed=True)
+    assert summary.counts["failed"] == 2 and len(records(tmp_path, "flaky")) == 4
+
+
+def test_applies_to_false_is_not_applicable_and_params_are_passed(tmp_path: Path) -> None:
+    summary, _ = run(tmp_path, "OnlyA")
+    recs = {r["dataset"]: r for r in records(tmp_path, "onlya")}
+    assert recs["toy-b@v1"]["status"] == "not_applicable" and recs["toy-b@v1"]["mse"] is None
+    assert recs["toy-a@v1"]["status"] == "ok"
+    assert recs["toy-a@v1"]["mse"] < 1e-8  # the true simulator, with the true parameters
+
+
+def test_workers_give_the_same_scores(tmp_path: Path) -> None:
+    run(tmp_path / "one", "Good")
+    run(tmp_path / "two", "Good", workers=3)
+    key = lambda r: (r["dataset"], r["fraction"], r["repeat"])  # noqa: E731
+    one = {key(r): r["mse"] for r in records(tmp_path / "one", "good")}
+    two = {key(r): r["mse"] for r in records(tmp_path / "two", "good")}
+    assert one == two and len(one) == 8
+
+
+def test_protocol_change_is_refused_on_resume(tmp_path: Path) -> None:
+    run(tmp_path, "Good", datasets=["toy-a@v1"])
+    with pytest.raises(ValueError, match="now hashes to"):
+        run(tmp_path, "Good", proto={"m": "5"})
+
+
+def test_user_model_from_a_file(tmp_path: Path) -> None:
+    path = write_user_model(tmp_path)
+    proto = load_protocol(write_protocol(tmp_path))
+    summary = run_benchmark(f"{path}:LastValue", proto, results_dir=tmp_path / "results", progress=False,
+                            loader=toy_loader)
+    assert summary.counts["ok"] == 8
+    assert all(r["model"] == "last-value" for r in records(tmp_path, "last-value"))
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("{toys}", "a file needs the class to use: write .*test_harness_toys.py:ClassName"),
+        ("{toys}:Missing", "has no 'Missing'; it defines: .*Good"),
+        ("{toys}:NoPredict", "class NoPredict has no predict method"),
+        ("nosuch/file.py:X", "file nosuch/file.py not found"),
+        ("no_such_module_xyz:X", "cannot import module 'no_such_module_xyz'"),
+        ("not-a-model", "not a built-in model or a `dynfm.models` entry point"),
+    ],
+)
+def test_bad_model_specs_are_refused_before_running(spec: str, message: str) -> None:
+    with pytest.raises(ModelSpecError, match=message):
+        resolve_model(spec.format(toys=TOYS))
+
+
+def test_module_spec(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(Path(TOYS).parent))
+    spec = resolve_model("test_harness_toys:Good")
+    assert spec.name == "good" and spec.kind == "from-scratch"
