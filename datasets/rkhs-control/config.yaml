@@ -37,10 +37,10 @@ generator:
     u_max: 1.0
     p_step: 0.5        # share of piecewise-constant step inputs (1-4 switches); the rest is pink noise
 splits:
-  train: 200000
-  val: 5000
-  test: 5000
-shard_size: 25000
+  train: 1000000
+  val: 10000
+  test: 10000
+shard_size: 50000
 seed: 20250202
 protocol:
   fractions: []
@@ -48,4 +48,7 @@ protocol:
 presets:
   small:
     splits: {train: 4000, val: 500, test: 500}
-    shard_size: 2000
+    shard_size: 500
+  bench20k:            # the load benchmark: a 20,000-trajectory training split
+    splits: {train: 20000, val: 1000, test: 1000}
+    shard_size: 20000

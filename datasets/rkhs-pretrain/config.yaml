@@ -33,10 +33,10 @@ generator:
   x_guard: 20.0        # divergence guard: |x| must stay below this
   batch: 4096
 splits:
-  train: 200000
-  val: 5000
-  test: 5000
-shard_size: 25000
+  train: 1000000
+  val: 10000
+  test: 10000
+shard_size: 50000
 seed: 20250101
 protocol:
   fractions: []
@@ -45,3 +45,6 @@ presets:
   small:
     splits: {train: 4000, val: 500, test: 500}
     shard_size: 2000
+  bench20k:            # the load benchmark: a 20,000-trajectory training split
+    splits: {train: 20000, val: 1000, test: 1000}
+    shard_size: 20000

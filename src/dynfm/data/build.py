@@ -201,6 +201,7 @@ class _Stats:
 def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: BuildContext) -> Manifest:
     parts = out / PARTS
     data_dir = out / "data"
+    (out / MANIFEST).unlink(missing_ok=True)  # from here on the old files are gone: no manifest may point at them
     if data_dir.exists():
         shutil.rmtree(data_dir)
     per_split: dict[str, list[ShardSpec]] = {}
@@ -299,8 +300,6 @@ def build_dataset(
     out = cache.dataset_dir(d.id, d.version, preset)
     if (out / MANIFEST).exists() and not force:
         return Manifest.load(out / MANIFEST)
-    if force and (out / MANIFEST).exists():
-        (out / MANIFEST).unlink()
     ctx = BuildContext(cache_dir=cache.home(), mirror=cache.mirror(mirror), offline=offline)
     builder = get_builder(cfg["builder"])
     plan = builder.plan(cfg, ctx)

@@ -77,13 +77,14 @@ def write_table(path: Path, table: pa.Table, row_group_size: int = 8192) -> None
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    float_cols = [
-        f.name
-        for f in table.schema
-        if pa.types.is_floating(f.type)
-        or (pa.types.is_list(f.type) or pa.types.is_fixed_size_list(f.type))
-        and pa.types.is_floating(f.type.value_type)
-    ]
+    float_cols = []  # byte_stream_split takes Parquet leaf paths: "x.list.element" for a list column
+    for f in table.schema:
+        if pa.types.is_floating(f.type):
+            float_cols.append(f.name)
+        elif (pa.types.is_list(f.type) or pa.types.is_fixed_size_list(f.type)) and pa.types.is_floating(
+            f.type.value_type
+        ):
+            float_cols.append(f"{f.name}.list.element")
     try:
         pq.write_table(
             table,
