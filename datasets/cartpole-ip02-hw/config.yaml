@@ -29,6 +29,8 @@ seed: 4001
 protocol:
   fractions: []
   repeats: 0
+presets:
+  small: {}                    # the dataset is already small: the preset is the full set
 # Upstream (DFKI RIC robust_codesign @ fb4dbdd, BSD-3-Clause): path relative to results/cart_pole/realExperiments/
 upstream:
   - {path: 167332dirtran.csv, sha256: ff98e6d32a2c27920537e19d42d2f9499685bd9fb7048b6db6d415896d62f7e0, url: 'https://raw.githubusercontent.com/dfki-ric-underactuated-lab/robust_codesign/fb4dbdd855ae4b8ba6c3f0a596ff40b3d6d51935/results/cart_pole/realExperiments/167332dirtran.csv'}
