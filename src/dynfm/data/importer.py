@@ -204,7 +204,8 @@ def card_text(cfg: dict[str, Any], n_runs: int) -> str:
         "---\n" + yaml.safe_dump(header, sort_keys=False) + "---\n\n"
         f"# {cfg['id']}\n\n{cfg['title']}.\n\n"
         f"Imported with `dynfm datasets import` from {n_runs} run(s) in `{g['root']}` (sha256 of every file in "
-        "`config.yaml`). These are a user's own recordings; dynfm knows nothing about the rig beyond the column map.\n\n"
+        "`config.yaml`). These are a user's own recordings; dynfm knows nothing about the rig beyond the "
+        "column map.\n\n"
         f"- states: {', '.join(g['states'])}; actions: {', '.join(g['actions']) or 'none (a zero channel)'}; "
         f"time: `{g['time']}`\n"
         f"- windows of L = {cfg['schema']['L']} samples, stride {g['stride']}; only where every time step is within "
@@ -291,7 +292,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--test-runs", type=int, default=None, help="test runs (default 10%%)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run permutation and fraction subsets")
     p.add_argument("--title", default=None, help="one-line description for the card")
-    p.add_argument("--into", default=None, help="definitions folder (default: $DYNFM_DATASETS or the checkout's datasets/)")
+    p.add_argument("--into", default=None,
+                   help="definitions folder (default: $DYNFM_DATASETS or the checkout's datasets/)")
     p.add_argument("--no-build", action="store_true", help="write the definition only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
