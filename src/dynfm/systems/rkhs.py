@@ -40,21 +40,33 @@ def rkhs_norms(support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, 
 
 
 def evaluate(
-    z: np.ndarray, support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, sigma2: float
+    z: np.ndarray,
+    support: np.ndarray,
+    alpha: np.ndarray,
+    lengthscale: np.ndarray,
+    sigma2: float,
+    s_sq: np.ndarray | None = None,
 ) -> np.ndarray:
     """The vector fields at one point each: ``z [B, d_in]`` → ``f(z) [B, d_x]``.
 
-    ``‖z − s‖² = ‖z‖² + ‖s‖² − 2 z·s`` keeps the work at two batched contractions and one exp;
-    ``s_sq`` (``‖s‖²``) may be precomputed by the caller and passed via ``support`` as a tuple.
+    ``‖z − s‖² = ‖z‖² + ‖s‖² − 2 z·s`` turns the work into one batched matmul, one exp and one
+    contraction, done in place; ``s_sq = ‖s‖² [B, n]`` may be precomputed by a caller that
+    evaluates the same fields many times (the Euler loop).
     """
-    if isinstance(support, tuple):
-        support, s_sq = support
-    else:
+    if s_sq is None:
         s_sq = (support * support).sum(-1)
+    sq = np.matmul(support, z[:, :, None])[:, :, 0]
+    sq *= -2.0
+    sq += s_sq
+    sq += (z * z).sum(-1, keepdims=True)
+    np.maximum(sq, 0.0, out=sq)
     ell = np.asarray(lengthscale, dtype=z.dtype).reshape(-1, 1)
-    sq = (z * z).sum(-1, keepdims=True) + s_sq - 2.0 * np.einsum("bd,bnd->bn", z, support)
-    k = np.exp(-np.maximum(sq, 0.0) / (2.0 * ell * ell)) * sigma2
-    return np.einsum("bn,bin->bi", k, alpha)
+    sq *= -1.0 / (2.0 * ell * ell)
+    np.exp(sq, out=sq)
+    out = np.einsum("bn,bin->bi", sq, alpha)
+    if sigma2 != 1.0:
+        out *= sigma2
+    return out
 
 
 @dataclass
