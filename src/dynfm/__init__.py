@@ -23,6 +23,10 @@ def load_dataset(*args: Any, **kwargs: Any):
 
 
 def __getattr__(name: str) -> Any:
+    if name in ("models", "data", "systems", "harness", "leaderboard", "training"):
+        import importlib
+
+        return importlib.import_module(f"dynfm.{name}")
     if name == "TrajectorySet":
         from dynfm.data.trajectory import TrajectorySet
 
