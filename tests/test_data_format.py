@@ -97,6 +97,23 @@ def test_hugging_face_datasets_loads_the_folder_offline(small: Manifest, monkeyp
     assert ds["train"].num_rows == 4000 and ds["test"].num_rows == 500
     row = ds["validation"][0] if "validation" in ds else ds["val"][0]
     assert len(row["x"]) == 64 * 4
+    # the built folder carries the card, so it loads as a dataset of its own with named splits
+    by_card = datasets.load_dataset(str(small.folder))
+    assert by_card["train"].num_rows == 4000 and by_card["validation"].num_rows == 500
+    hf = dynfm.load_dataset(SPEC, split="test", preset="small").to_hf()
+    assert hf.num_rows == 500 and len(hf[0]["x"]) == 64 and len(hf[0]["x"][0]) == 4
+
+
+def test_split_ids_compact_ranges_round_trip() -> None:
+    from dynfm.data.manifest import compact_ids, expand_ids
+
+    assert compact_ids(list(range(10, 5000))) == {"ranges": [[10, 5000]]}
+    scattered = [1, 5, 9, 12]
+    assert compact_ids(scattered) == scattered
+    ids = list(range(0, 100)) + list(range(200, 300))
+    assert expand_ids(compact_ids(ids), "x") == ids
+    with pytest.raises(DataError, match="splits.train"):
+        expand_ids({"ranges": [[5, 1]]}, "m.json: splits.train")
 
 
 def test_same_seed_same_sha256(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, small: Manifest) -> None:

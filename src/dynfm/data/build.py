@@ -32,7 +32,7 @@ import numpy as np
 from dynfm import __version__
 from dynfm.data import cache, parquet
 from dynfm.data.builders import BuildContext, ShardData, ShardSpec, get_builder
-from dynfm.data.manifest import MANIFEST, Manifest, fraction_key, sha256_file
+from dynfm.data.manifest import MANIFEST, Manifest, compact_ids, fraction_key, sha256_file
 from dynfm.data.registry import DatasetDef, resolve
 from dynfm.data.trajectory import DataError
 
@@ -269,13 +269,16 @@ def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: Bu
             },
             "schema": schema,
             "files": files,
-            "splits": splits,
+            "splits": {k: compact_ids(v) for k, v in splits.items()},
             "fractions": fractions,
             "stats": stats.result(),
             "upstream": cfg.get("upstream", []),
             "summary": {"rows": {k: len(v) for k, v in splits.items()}, "counts": counts},
         }
     )
+    card = d.folder / "README.md"
+    if card.exists():  # the built folder is then a Hugging Face dataset of its own
+        shutil.copyfile(card, out / "README.md")
     manifest.save(out / MANIFEST)
     shutil.rmtree(parts, ignore_errors=True)
     return manifest

@@ -121,7 +121,7 @@ class Manifest:
     def split_ids(self, split: str) -> list[int]:
         if split not in self.data["splits"]:
             raise KeyError(f"{self.spec}: no split {split!r}; available: {sorted(self.data['splits'])}")
-        return self.data["splits"][split]
+        return expand_ids(self.data["splits"][split], f"{self.path}: splits.{split}")
 
     def fraction_ids(self, fraction: float, repeat: int) -> list[int]:
         """Training ids of (fraction, repeat); the string "train" stands for the whole pool."""
@@ -165,12 +165,48 @@ class Manifest:
         rows = {}
         for entry in self.data["files"]:
             rows[entry.get("split")] = rows.get(entry.get("split"), 0) + int(entry["rows"])
-        for split, ids in self.data["splits"].items():
+        for split in self.data["splits"]:
+            ids = self.split_ids(split)
             if rows.get(split, 0) != len(ids):
                 problems.append(
                     f"{self.path}: split {split!r} lists {len(ids)} ids but its files hold {rows.get(split, 0)} rows"
                 )
         return problems
+
+
+def compact_ids(ids: list[int]) -> list[int] | dict[str, list[list[int]]]:
+    """Ids as given, or as ``{"ranges": [[start, stop], ...]}`` (half-open) when that is shorter.
+
+    Splits of generated corpora are contiguous id ranges: a million ids become one pair instead
+    of eight megabytes of JSON, and stay just as explicit.
+    """
+    if not ids:
+        return []
+    ranges: list[list[int]] = []
+    start = prev = int(ids[0])
+    for i in ids[1:]:
+        i = int(i)
+        if i != prev + 1:
+            ranges.append([start, prev + 1])
+            start = i
+        prev = i
+    ranges.append([start, prev + 1])
+    return {"ranges": ranges} if 2 * len(ranges) < len(ids) else [int(i) for i in ids]
+
+
+def expand_ids(value: Any, where: str) -> list[int]:
+    """Inverse of `compact_ids`; refuses anything else, naming the field."""
+    if isinstance(value, list):
+        return value
+    if isinstance(value, dict) and isinstance(value.get("ranges"), list):
+        out: list[int] = []
+        for r in value["ranges"]:
+            if not (isinstance(r, list) and len(r) == 2 and all(isinstance(v, int) for v in r) and r[0] <= r[1]):
+                raise DataError(f"{where}: each range must be [start, stop] with start <= stop, got {r!r}")
+            out.extend(range(r[0], r[1]))
+        return out
+    kind = type(value).__name__
+    raise DataError(f"{where}: expected a list of ids or {{'ranges': [[start, stop], ...]}}, got {kind}")
 
 
 def fraction_key(fraction: float) -> str:
