@@ -211,3 +211,29 @@ def test_cli_verify_reports_a_tampered_file(small: Manifest, capsys: pytest.Capt
         path.write_bytes(original)
     assert sha256_file(path) == entry["sha256"]
     assert cache.dataset_dir("rkhs-pretrain", "v1", "small") == small.folder
+
+
+def test_truncated_hdf5_export_is_refused(small: Manifest, tmp_path: Path) -> None:
+    out = export_hdf5(small, tmp_path / "e.h5", splits=["val"])
+    out.write_bytes(out.read_bytes()[:4096])
+    with pytest.raises(DataError, match="corrupt or truncated HDF5"):
+        read_hdf5(out)
+    (tmp_path / "other.h5").write_bytes(b"")
+    with h5py.File(tmp_path / "plain.h5", "w") as h5:
+        h5["x"] = np.zeros(3)
+    with pytest.raises(DataError, match="not a dynfm export"):
+        read_hdf5(tmp_path / "plain.h5")
+
+
+def test_no_nan_or_inf_is_ever_written() -> None:
+    from dynfm.data.build import check_shard
+    from dynfm.data.builders import ShardData, ShardSpec
+
+    cfg = {"schema": {"L": 3, "d_x": 2, "d_u": 1}}
+    x = np.zeros((2, 3, 2), np.float32)
+    x[1, 2, 0] = np.nan
+    bad = ShardData(x=x, u=np.zeros((2, 3, 1), np.float32), dt=np.ones(2, np.float32), params=["{}", "{}"])
+    with pytest.raises(DataError, match="NaN or inf"):
+        check_shard(bad, cfg, ShardSpec("train", 0, 0))
+    with pytest.raises(DataError, match="finite"):
+        TrajectorySet.from_arrays(x)
