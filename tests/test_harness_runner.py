@@ -23,16 +23,34 @@ from dynfm.harness.runner import (
 from test_harness_toys import toy_loader, write_protocol, write_user_model
 
 TOYS = str(Path(__file__).with_name("test_harness_toys.py"))
-RECORD_FIELDS = {"model", "dataset", "dataset_sha256", "protocol", "fraction", "repeat", "seed", "c", "m",
-                 "mse", "nmse", "mse_per_step", "fit_seconds", "predict_seconds", "n_params", "status",
-                 "dynfm_version", "host"}
+RECORD_FIELDS = {
+    "model",
+    "dataset",
+    "dataset_sha256",
+    "protocol",
+    "fraction",
+    "repeat",
+    "seed",
+    "c",
+    "m",
+    "mse",
+    "nmse",
+    "mse_per_step",
+    "fit_seconds",
+    "predict_seconds",
+    "n_params",
+    "status",
+    "dynfm_version",
+    "host",
+}
 
 
 def run(tmp_path: Path, cls: str, **kw):  # noqa: ANN201
     tmp_path.mkdir(parents=True, exist_ok=True)
     proto = load_protocol(write_protocol(tmp_path, **kw.pop("proto", {})))
-    return run_benchmark(f"{TOYS}:{cls}", proto, results_dir=tmp_path / "results", progress=False,
-                         loader=toy_loader, **kw), proto
+    return run_benchmark(
+        f"{TOYS}:{cls}", proto, results_dir=tmp_path / "results", progress=False, loader=toy_loader, **kw
+    ), proto
 
 
 def records(tmp_path: Path, name: str) -> list[dict]:
@@ -66,8 +84,10 @@ def test_matrix_records_and_metrics(tmp_path: Path) -> None:
     assert rec["mse"] == pytest.approx(want, rel=1e-5)
     assert rec["example"]["window"] == 0 and np.asarray(rec["example"]["x_pred"]).shape == (6, 2)
     # different subsets per repeat at a fraction < 1: different scores
-    r0, r1 = (next(r for r in recs if r["dataset"] == "toy-a@v1" and r["fraction"] == 0.25 and r["repeat"] == i)
-              for i in (0, 1))
+    r0, r1 = (
+        next(r for r in recs if r["dataset"] == "toy-a@v1" and r["fraction"] == 0.25 and r["repeat"] == i)
+        for i in (0, 1)
+    )
     assert r0["mse"] != r1["mse"]
     sub = (tmp_path / "results" / "good" / "submission.yaml").read_text()
     assert "kind: from-scratch" in sub and "trained_on_eval_data: false" in sub
@@ -112,10 +132,16 @@ def test_a_second_runner_on_the_same_folder_refuses(tmp_path: Path) -> None:
     folder.mkdir(parents=True)
     # the first runner is another process holding the lock
     holder = subprocess.Popen(
-        [sys.executable, "-c",
-         "import sys, time; from pathlib import Path; from dynfm.harness.runner import FolderLock\n"
-         "with FolderLock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(30)", str(folder)],
-        stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pathlib import Path; from dynfm.harness.runner import FolderLock\n"
+            "with FolderLock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(30)",
+            str(folder),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         with pytest.raises(RunnerLocked, match="another `dynfm bench run`"):
@@ -148,8 +174,12 @@ def test_bad_models_fail_with_the_reason_and_the_matrix_goes_on(tmp_path: Path, 
 
 def test_a_hanging_model_times_out(tmp_path: Path) -> None:
     t0 = time.monotonic()
-    summary, _ = run(tmp_path, "Hangs", datasets=["toy-a@v1"],
-                     proto={"repeats": 1, "fractions": "[1.0]", "timeouts": "{fit_s: 5, predict_s: 1}"})
+    summary, _ = run(
+        tmp_path,
+        "Hangs",
+        datasets=["toy-a@v1"],
+        proto={"repeats": 1, "fractions": "[1.0]", "timeouts": "{fit_s: 5, predict_s: 1}"},
+    )
     assert time.monotonic() - t0 < 20
     (rec,) = records(tmp_path, "hangs")
     assert rec["status"] == "failed" and "predict: timed out after 1 s" in rec["error"]
@@ -160,8 +190,12 @@ def test_failure_on_one_dataset_does_not_stop_the_others(tmp_path: Path) -> None
     summary, _ = run(tmp_path, "FlakyOnB", proto={"repeats": 1}, workers=2)
     recs = records(tmp_path, "flaky")
     st = {(r["dataset"], r["fraction"]): r["status"] for r in recs}
-    assert st == {("toy-a@v1", 0.25): "ok", ("toy-a@v1", 1.0): "ok",
-                  ("toy-b@v1", 0.25): "failed", ("toy-b@v1", 1.0): "failed"}
+    assert st == {
+        ("toy-a@v1", 0.25): "ok",
+        ("toy-a@v1", 1.0): "ok",
+        ("toy-b@v1", 0.25): "failed",
+        ("toy-b@v1", 1.0): "failed",
+    }
     # --retry-failed drops the failed lines and runs them again (still failing: same count)
     summary, _ = run(tmp_path, "FlakyOnB", proto={"repeats": 1}, retry_failed=True)
     assert summary.counts["failed"] == 2 and len(records(tmp_path, "flaky")) == 4
@@ -193,8 +227,9 @@ def test_protocol_change_is_refused_on_resume(tmp_path: Path) -> None:
 def test_user_model_from_a_file(tmp_path: Path) -> None:
     path = write_user_model(tmp_path)
     proto = load_protocol(write_protocol(tmp_path))
-    summary = run_benchmark(f"{path}:LastValue", proto, results_dir=tmp_path / "results", progress=False,
-                            loader=toy_loader)
+    summary = run_benchmark(
+        f"{path}:LastValue", proto, results_dir=tmp_path / "results", progress=False, loader=toy_loader
+    )
     assert summary.counts["ok"] == 8
     assert all(r["model"] == "last-value" for r in records(tmp_path, "last-value"))
 

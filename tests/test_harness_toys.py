@@ -39,8 +39,15 @@ def _simulate(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return x, u
 
 
-def toy_loader(spec: str, split: str = "train", *, fraction: float | None = None, repeat: int | None = None,
-               preset: str | None = None) -> TrajectorySet:
+def toy_loader(
+    spec: str,
+    split: str = "train",
+    *,
+    fraction: float | None = None,
+    repeat: int | None = None,
+    preset: str | None = None,
+    **_: object,
+) -> TrajectorySet:
     """Same signature and semantics as ``dynfm.load_dataset`` for two fake datasets."""
     if spec not in VERSIONS:
         raise KeyError(f"unknown dataset {spec!r}")
@@ -48,8 +55,14 @@ def toy_loader(spec: str, split: str = "train", *, fraction: float | None = None
     x, u = _simulate(SIZES[split], base)
     ids = np.arange(SIZES[split]) + 1000 * {"train": 0, "val": 1, "test": 2}[split]
     params = [json.dumps({"kind": "linear", "i": int(i)}) for i in ids]
-    ts = TrajectorySet.from_arrays(x, u, 0.1, ids=ids, params=params,
-                                   meta={"dataset": spec, "manifest_sha256": toy_sha(spec, preset), "split": split})
+    ts = TrajectorySet.from_arrays(
+        x,
+        u,
+        0.1,
+        ids=ids,
+        params=params,
+        meta={"dataset": spec, "manifest_sha256": toy_sha(spec, preset), "split": split},
+    )
     pool_x, pool_u = _simulate(SIZES["train"], base - {"train": 0, "val": 1, "test": 2}[split])
     from dynfm.data.trajectory import compute_stats
 
@@ -64,8 +77,13 @@ def toy_loader(spec: str, split: str = "train", *, fraction: float | None = None
 def protocol_yaml(name: str = "toy", **over: object) -> str:
     """A protocol over the two toy datasets; ``over`` replaces top-level fields (YAML snippets)."""
     fields = {
-        "name": name, "c": "6", "m": "6", "fractions": "[0.25, 1.0]", "repeats": "2",
-        "timeouts": "{fit_s: 5, predict_s: 3}", "batch_size": "7",
+        "name": name,
+        "c": "6",
+        "m": "6",
+        "fractions": "[0.25, 1.0]",
+        "repeats": "2",
+        "timeouts": "{fit_s: 5, predict_s: 3}",
+        "batch_size": "7",
         "datasets": "\n  - {id: toy-a@v1}\n  - {id: toy-b@v1}",
         "budgets": "{good: {scale: 1.0}, '*': {}}",
     }
@@ -199,7 +217,8 @@ class NoPredict:
 def write_user_model(folder: Path) -> Path:
     """The dozen-line model of docs/submitting.md, as a user would write it: numpy only."""
     path = Path(folder) / "my_model.py"
-    path.write_text(textwrap.dedent('''
+    path.write_text(
+        textwrap.dedent('''
         import numpy as np
 
         class LastValue:
@@ -211,5 +230,52 @@ def write_user_model(folder: Path) -> Path:
 
             def predict(self, x_ctx, u_ctx, u_future):
                 return np.repeat(x_ctx[:, -1:, :], u_future.shape[1], axis=1)
-    '''))
+    ''')
+    )
     return path
+
+
+class Scaled(Good):
+    """`Good` whose learned step is scaled (budget kwarg): a family of models of graded quality."""
+
+    name = "scaled"
+
+    def fit(self, train, val, *, seed):  # noqa: ANN001, ANN201
+        super().fit(train, val, seed=seed)
+        rng = np.random.default_rng(seed)
+        self.delta = self.delta + rng.normal(0, 0.02 * (1.0 - self.scale) + 1e-3, DX)
+
+
+LEADERBOARD_BUDGETS = "{lr: {scale: 0.0}, fnn: {scale: 0.5}, st: {scale: 0.7}, fm-ft: {scale: 1.0}, '*': {}}"
+
+
+def make_results(root: Path) -> tuple[Path, Path]:
+    """A results folder with lr, fnn, st, fm-ft, fm-pre and a reference, on the toy protocol.
+
+    Returns (benchmark dir holding toy.yaml, results dir). Set ``DYNFM_BENCHMARK`` to the first
+    so that validation finds the protocol by name.
+    """
+    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.runner import run_benchmark
+
+    bench = Path(root) / "benchmark"
+    bench.mkdir(parents=True, exist_ok=True)
+    proto = load_protocol(write_protocol(bench, budgets=LEADERBOARD_BUDGETS, repeats=3))
+    results = Path(root) / "results"
+    toys = str(Path(__file__))
+    for name in ("lr", "fnn", "st", "fm-ft"):
+        kind = "fine-tuned" if name == "fm-ft" else "from-scratch"
+        run_benchmark(
+            f"{toys}:Scaled",
+            proto,
+            results_dir=results,
+            name=name,
+            kind=kind,
+            progress=False,
+            loader=toy_loader,
+            workers=2,
+            submission_overrides={"pretraining_data": ["toy-corpus"]} if name == "fm-ft" else None,
+        )
+    run_benchmark(f"{toys}:ZeroShot", proto, results_dir=results, name="fm-pre", progress=False, loader=toy_loader)
+    run_benchmark(f"{toys}:OnlyA", proto, results_dir=results, name="oracle", progress=False, loader=toy_loader)
+    return bench, results

@@ -6,6 +6,12 @@ from dynfm.harness.runner import ResultsFile, resolve_model, run_benchmark
 from dynfm.harness.submission import Submission, load_submission
 
 __all__ = [
-    "Protocol", "ResultsFile", "Submission", "load_protocol", "load_submission", "resolve_model",
-    "run_benchmark", "score",
+    "Protocol",
+    "ResultsFile",
+    "Submission",
+    "load_protocol",
+    "load_submission",
+    "resolve_model",
+    "run_benchmark",
+    "score",
 ]

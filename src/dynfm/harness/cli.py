@@ -44,27 +44,44 @@ def cmd_run(args: argparse.Namespace) -> int:
     worst = 0
     for spec in specs:
         summary = run_benchmark(
-            spec, protocol, results_dir=args.results_dir, name=args.name, kind=args.kind,
-            datasets=args.datasets, engine=args.engine, workers=args.workers, address=args.address,
-            progress=not args.no_progress, retry_failed=args.retry_failed, submission_overrides=overrides,
+            spec,
+            protocol,
+            results_dir=args.results_dir,
+            name=args.name,
+            kind=args.kind,
+            datasets=args.datasets,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            progress=not args.no_progress,
+            retry_failed=args.retry_failed,
+            submission_overrides=overrides,
         )
         print(summary)
         if summary.counts.get("failed"):
             worst = max(worst, 1)
     if worst:
-        print("some runs failed: their records say why (status failed, field error); "
-              "fix the model and rerun with --retry-failed", file=sys.stderr)
+        print(
+            "some runs failed: their records say why (status failed, field error); "
+            "fix the model and rerun with --retry-failed",
+            file=sys.stderr,
+        )
     return worst
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``run`` to ``dynfm bench``."""
     p = subparsers.add_parser(
-        "run", help="run a benchmark protocol on a model (resumes an interrupted run)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        "run",
+        help="run a benchmark protocol on a model (resumes an interrupted run)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--model", required=True,
-                   help="built-in name, path/to/model.py:Class, package.module:Class, entry point, or 'all' built-ins")
+    p.add_argument(
+        "--model",
+        required=True,
+        help="built-in name, path/to/model.py:Class, package.module:Class, entry point, or 'all' built-ins",
+    )
     p.add_argument("--protocol", default="smoke", help="smoke | quick | paper | path/to/protocol.yaml (default smoke)")
     p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
     p.add_argument("--engine", choices=("local", "ray"), default="local")
@@ -74,8 +91,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="submission name (default: the model's name)")
     p.add_argument("--kind", choices=KINDS, help="submission kind when submission.yaml is written the first time")
     p.add_argument("--pretraining-data", nargs="+", metavar="ID", help="submission.yaml pretraining_data")
-    p.add_argument("--trained-on-eval-data", type=_parse_bool, default=None, metavar="true|false",
-                   help="submission.yaml leakage flag (default false)")
+    p.add_argument(
+        "--trained-on-eval-data",
+        type=_parse_bool,
+        default=None,
+        metavar="true|false",
+        help="submission.yaml leakage flag (default false)",
+    )
     p.add_argument("--code", help="submission.yaml code (URL or path of the model's code)")
     p.add_argument("--notes", help="submission.yaml notes")
     p.add_argument("--retry-failed", action="store_true", help="drop failed records and run them again")

@@ -46,8 +46,19 @@ import yaml
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 DATASET_RE = re.compile(r"^[a-z0-9][a-z0-9-]*@v[0-9]+$")
 TOP_FIELDS = {
-    "name", "description", "c", "m", "fractions", "repeats", "zero_shot_repeats", "seed",
-    "batch_size", "example_window", "timeouts", "datasets", "budgets",
+    "name",
+    "description",
+    "c",
+    "m",
+    "fractions",
+    "repeats",
+    "zero_shot_repeats",
+    "seed",
+    "batch_size",
+    "example_window",
+    "timeouts",
+    "datasets",
+    "budgets",
 }
 DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows"}
 TIMEOUT_FIELDS = {"fit_s", "predict_s"}
@@ -223,19 +234,40 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
             raise _err(where, f"budgets.{k}", f"must be a mapping of keyword arguments, got {v!r}")
 
     canonical = {
-        "name": name, "c": c, "m": m, "fractions": list(fractions), "repeats": repeats,
-        "zero_shot_repeats": zrep, "seed": seed, "batch_size": batch, "example_window": example,
+        "name": name,
+        "c": c,
+        "m": m,
+        "fractions": list(fractions),
+        "repeats": repeats,
+        "zero_shot_repeats": zrep,
+        "seed": seed,
+        "batch_size": batch,
+        "example_window": example,
         "timeouts": {"fit_s": fit_s, "predict_s": pred_s},
-        "datasets": [{"id": d.id, "preset": d.preset, "fractions": list(d.fractions),
-                      "max_test_windows": d.max_test_windows} for d in datasets],
+        "datasets": [
+            {"id": d.id, "preset": d.preset, "fractions": list(d.fractions), "max_test_windows": d.max_test_windows}
+            for d in datasets
+        ],
         "budgets": budgets,
     }
     digest = hashlib.sha256(json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     return Protocol(
-        name=name, description=desc, c=c, m=m, fractions=fractions, repeats=repeats,
-        zero_shot_repeats=zrep, seed=seed, batch_size=batch, example_window=example,
-        fit_timeout_s=fit_s, predict_timeout_s=pred_s, datasets=tuple(datasets),
-        budgets={k: dict(v) for k, v in budgets.items()}, sha256=digest, path=where,
+        name=name,
+        description=desc,
+        c=c,
+        m=m,
+        fractions=fractions,
+        repeats=repeats,
+        zero_shot_repeats=zrep,
+        seed=seed,
+        batch_size=batch,
+        example_window=example,
+        fit_timeout_s=fit_s,
+        predict_timeout_s=pred_s,
+        datasets=tuple(datasets),
+        budgets={k: dict(v) for k, v in budgets.items()},
+        sha256=digest,
+        path=where,
     )
 
 

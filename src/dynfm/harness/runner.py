@@ -61,9 +61,14 @@ BUILTINS = ("lr", "fnn", "st", "fm-pre", "fm-ft", "persistence", "parrot", "orac
 # Default submission kind of the built-in models; user models say it themselves (attribute
 # ``kind``) or on the command line (``--kind``).
 BUILTIN_KINDS = {
-    "lr": "from-scratch", "fnn": "from-scratch", "st": "from-scratch",
-    "fm-pre": "zero-shot", "fm-ft": "fine-tuned",
-    "persistence": "reference", "parrot": "reference", "oracle": "reference",
+    "lr": "from-scratch",
+    "fnn": "from-scratch",
+    "st": "from-scratch",
+    "fm-pre": "zero-shot",
+    "fm-ft": "fine-tuned",
+    "persistence": "reference",
+    "parrot": "reference",
+    "oracle": "reference",
 }
 BUILTIN_PRETRAINING = {"fm-pre": ["rkhs-pretrain"], "fm-ft": ["rkhs-pretrain"]}
 STATUSES = ("ok", "failed", "not_applicable")
@@ -145,10 +150,14 @@ def _load_file_module(path: Path) -> Any:
 
 def _attr(module: Any, cls_name: str, where: str, spec: str) -> Any:
     if not hasattr(module, cls_name):
-        classes = sorted(n for n, v in vars(module).items() if inspect.isclass(v) and not n.startswith("_")
-                         and getattr(v, "__module__", None) == module.__name__)
+        classes = sorted(
+            n
+            for n, v in vars(module).items()
+            if inspect.isclass(v) and not n.startswith("_") and getattr(v, "__module__", None) == module.__name__
+        )
         raise ModelSpecError(
-            f"--model {spec}: {where} has no {cls_name!r}; it defines: {', '.join(classes) or 'no classes'}")
+            f"--model {spec}: {where} has no {cls_name!r}; it defines: {', '.join(classes) or 'no classes'}"
+        )
     return getattr(module, cls_name)
 
 
@@ -169,22 +178,26 @@ def resolve_model(spec: str) -> ModelSpec:
     spec = spec.strip()
     if not spec:
         raise ModelSpecError(
-            "--model is empty: give a built-in name, path/to/model.py:ClassName or package.module:ClassName")
+            "--model is empty: give a built-in name, path/to/model.py:ClassName or package.module:ClassName"
+        )
     if spec in BUILTINS:
         from dynfm import models as _models
 
         get = getattr(_models, "get", None)
         if get is None:
             raise ModelSpecError(f"--model {spec}: dynfm.models.get is not available in this installation")
-        return ModelSpec(spec=spec, name=spec, kind=BUILTIN_KINDS[spec],
-                         factory=lambda **kw: get(spec, **kw), builtin=True,
-                         pretraining_data=BUILTIN_PRETRAINING.get(spec))
+        return ModelSpec(
+            spec=spec,
+            name=spec,
+            kind=BUILTIN_KINDS[spec],
+            factory=lambda **kw: get(spec, **kw),
+            builtin=True,
+            pretraining_data=BUILTIN_PRETRAINING.get(spec),
+        )
     path_part, sep, cls_name = spec.rpartition(":")
     if not sep:
         if spec.endswith(".py") or os.sep in spec or Path(spec).exists():
-            raise ModelSpecError(
-                f"--model {spec}: a file needs the class to use: write {spec}:ClassName"
-            )
+            raise ModelSpecError(f"--model {spec}: a file needs the class to use: write {spec}:ClassName")
         return _resolve_entry_point(spec)
     if not cls_name.isidentifier():
         raise ModelSpecError(f"--model {spec}: {cls_name!r} after ':' is not a class name")
@@ -225,9 +238,14 @@ def _spec_from_obj(spec: str, obj: Any, fallback: str) -> ModelSpec:
     pre = getattr(obj, "pretraining_data", None)
     if isinstance(pre, str):
         pre = [pre]
-    return ModelSpec(spec=spec, name=_model_name(obj, fallback.lower()), kind=kind, factory=obj,
-                     zero_shot_attr=zs if isinstance(zs, bool) else None,
-                     pretraining_data=list(pre) if isinstance(pre, (list, tuple)) else None)
+    return ModelSpec(
+        spec=spec,
+        name=_model_name(obj, fallback.lower()),
+        kind=kind,
+        factory=obj,
+        zero_shot_attr=zs if isinstance(zs, bool) else None,
+        pretraining_data=list(pre) if isinstance(pre, (list, tuple)) else None,
+    )
 
 
 # ====================================================================== results file
@@ -283,7 +301,8 @@ class ResultsFile:
                     continue
                 if not line.endswith("\n"):
                     raise ValueError(
-                        f"{self.path}: line {i} is cut (no newline); a rerun of `dynfm bench run` repairs it")
+                        f"{self.path}: line {i} is cut (no newline); a rerun of `dynfm bench run` repairs it"
+                    )
                 try:
                     rec = json.loads(line)
                 except json.JSONDecodeError as exc:
@@ -323,8 +342,14 @@ class ResultsFile:
 
 def run_key(rec: dict[str, Any]) -> tuple:
     """What makes a run unique within a submission."""
-    return (rec.get("protocol"), rec.get("model"), rec.get("dataset"), rec.get("preset"),
-            round(float(rec.get("fraction", -1)), 6), int(rec.get("repeat", -1)))
+    return (
+        rec.get("protocol"),
+        rec.get("model"),
+        rec.get("dataset"),
+        rec.get("preset"),
+        round(float(rec.get("fraction", -1)), 6),
+        int(rec.get("repeat", -1)),
+    )
 
 
 class FolderLock:
@@ -477,22 +502,30 @@ class DataCache:
     def run_data(self, protocol: Protocol, cell: Cell, *, zero_shot: bool) -> RunData:
         d = cell.dataset
         test = self.split(d, "test")
-        val = self.split(d, "val")
         if zero_shot or cell.fraction == 0:
-            train, val_fit = test.subset([]), val.subset([])
+            # empty sets that keep the stats and the card: a test-only dataset has no val split
+            train = test.subset([])
+            train.meta["split"] = "train"
+            val_fit = test.subset([])
+            val_fit.meta["split"] = "val"
         else:
             train = self.loader(d.id, "train", fraction=cell.fraction, repeat=cell.repeat, **self._kw(d))
-            val_fit = val
+            val_fit = self.split(d, "val")
         x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
         n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
         stats = getattr(test, "stats", None) or {}
         x_std = stats.get("x_std") or np.asarray(test.x, dtype=np.float64).reshape(-1, test.d_x).std(0).tolist()
         return RunData(
-            train=train, val=val_fit,
-            x_ctx=np.ascontiguousarray(x_ctx[:n]), u_ctx=np.ascontiguousarray(u_ctx[:n]),
-            u_future=np.ascontiguousarray(u_fut[:n]), x_future=np.ascontiguousarray(x_fut[:n]),
-            params=list(test.params[:n]), meta=dict(getattr(test, "meta", {}) or {}),
-            x_std=list(x_std), dataset_sha256=manifest_sha256(test, d),
+            train=train,
+            val=val_fit,
+            x_ctx=np.ascontiguousarray(x_ctx[:n]),
+            u_ctx=np.ascontiguousarray(u_ctx[:n]),
+            u_future=np.ascontiguousarray(u_fut[:n]),
+            x_future=np.ascontiguousarray(x_fut[:n]),
+            params=list(test.params[:n]),
+            meta=dict(getattr(test, "meta", {}) or {}),
+            x_std=list(x_std),
+            dataset_sha256=manifest_sha256(test, d),
         )
 
 
@@ -525,8 +558,13 @@ def _short_tb(exc: BaseException) -> str:
 
 
 def fit_predict(
-    model_spec: ModelSpec, budget: dict[str, Any], data: RunData, seed: int, batch_size: int,
-    emit: Callable[..., None], threads: int | None = None,
+    model_spec: ModelSpec,
+    budget: dict[str, Any],
+    data: RunData,
+    seed: int,
+    batch_size: int,
+    emit: Callable[..., None],
+    threads: int | None = None,
 ) -> None:
     """Build the model, check it applies, fit, predict in batches; report each phase via ``emit``.
 
@@ -543,8 +581,11 @@ def fit_predict(
         model = model_spec.build(budget)
         applies = getattr(model, "applies_to", None)
         if callable(applies) and not applies(dict(data.meta)):
-            emit("not_applicable", f"{getattr(model, 'name', model_spec.name)}.applies_to returned False "
-                                   f"for {data.meta.get('dataset', 'this dataset')}")
+            emit(
+                "not_applicable",
+                f"{getattr(model, 'name', model_spec.name)}.applies_to returned False "
+                f"for {data.meta.get('dataset', 'this dataset')}",
+            )
             return
         phase = "fit"
         t0 = time.perf_counter()
@@ -565,7 +606,8 @@ def fit_predict(
             if arr.shape != (e - s, m, d_x):
                 raise metrics.PredictionError(
                     f"predict returned shape {tuple(arr.shape)} for a batch of {e - s} windows, "
-                    f"expected [B, m, d_x] = [{e - s}, {m}, {d_x}]")
+                    f"expected [B, m, d_x] = [{e - s}, {m}, {d_x}]"
+                )
             out[s:e] = metrics.check_prediction(arr, (e - s, m, d_x))
         predict_s = time.perf_counter() - t0
         emit("result", out, predict_s, _count_params(model) or n_params, gpu_name())
@@ -573,8 +615,16 @@ def fit_predict(
         emit("error", phase, _short_tb(exc))
 
 
-def _child_entry(conn: Any, model_spec_str: str, model_spec: ModelSpec | None, budget: dict[str, Any],
-                 data: RunData, seed: int, batch_size: int, threads: int | None) -> None:
+def _child_entry(
+    conn: Any,
+    model_spec_str: str,
+    model_spec: ModelSpec | None,
+    budget: dict[str, Any],
+    data: RunData,
+    seed: int,
+    batch_size: int,
+    threads: int | None,
+) -> None:
     """Child process: resolve the model (cheap under fork: modules are already imported), run."""
     try:
         spec = model_spec if model_spec is not None else resolve_model(model_spec_str)
@@ -595,9 +645,18 @@ def _round_list(a: np.ndarray) -> list:
 
 
 def make_record(
-    *, name: str, protocol: Protocol, cell: Cell, data: RunData | None, status: str,
-    error: str | None = None, fit_s: float | None = None, predict_s: float | None = None,
-    n_params: int | None = None, pred: np.ndarray | None = None, gpu: str | None = None,
+    *,
+    name: str,
+    protocol: Protocol,
+    cell: Cell,
+    data: RunData | None,
+    status: str,
+    error: str | None = None,
+    fit_s: float | None = None,
+    predict_s: float | None = None,
+    n_params: int | None = None,
+    pred: np.ndarray | None = None,
+    gpu: str | None = None,
     dataset_sha256: str | None = None,
 ) -> dict[str, Any]:
     """A results line as DESIGN.md "Results" defines it (plus provenance the leaderboard uses)."""
@@ -615,7 +674,9 @@ def make_record(
         "c": protocol.c,
         "m": protocol.m,
         "n_test": None if data is None else int(data.x_future.shape[0]),
-        "mse": None, "nmse": None, "mse_per_step": None,
+        "mse": None,
+        "nmse": None,
+        "mse_per_step": None,
         "fit_seconds": None if fit_s is None else round(float(fit_s), 4),
         "predict_seconds": None if predict_s is None else round(float(predict_s), 4),
         "n_params": n_params,
@@ -675,16 +736,25 @@ def _finish_job(
     if kind == "not_applicable":
         return make_record(**common, status="not_applicable", error=msg[1])
     if kind == "error":
-        return make_record(**common, status="failed", error=f"{msg[1]}: {msg[2]}", fit_s=job.fit_s,
-                           n_params=job.n_params)
+        return make_record(
+            **common, status="failed", error=f"{msg[1]}: {msg[2]}", fit_s=job.fit_s, n_params=job.n_params
+        )
     _, pred, predict_s, n_params, gpu = msg
-    return make_record(**common, status="ok", fit_s=job.fit_s, predict_s=predict_s, n_params=n_params,
-                       pred=pred, gpu=gpu)
+    return make_record(
+        **common, status="ok", fit_s=job.fit_s, predict_s=predict_s, n_params=n_params, pred=pred, gpu=gpu
+    )
 
 
 def run_local(
-    model: ModelSpec, protocol: Protocol, cells: list[Cell], *, name: str, zero_shot: bool,
-    workers: int, on_record: Callable[[dict[str, Any]], None], on_start: Callable[[Cell], None],
+    model: ModelSpec,
+    protocol: Protocol,
+    cells: list[Cell],
+    *,
+    name: str,
+    zero_shot: bool,
+    workers: int,
+    on_record: Callable[[dict[str, Any]], None],
+    on_start: Callable[[Cell], None],
     cache: DataCache,
 ) -> None:
     """N child processes at a time; each run's fit and predict are killed at their deadlines."""
@@ -723,8 +793,10 @@ def run_local(
                     except (EOFError, OSError):
                         job.proc.join(5)
                         code = job.proc.exitcode
-                        why = (f"{job.phase}: the model process died (exit code {code}"
-                               f"{', killed by signal ' + str(-code) if code is not None and code < 0 else ''})")
+                        why = (
+                            f"{job.phase}: the model process died (exit code {code}"
+                            f"{', killed by signal ' + str(-code) if code is not None and code < 0 else ''})"
+                        )
                         finished = True
                     else:
                         if msg[0] == "fit_done":
@@ -735,8 +807,9 @@ def run_local(
                             done_msg, finished = msg, True
                 elif now >= job.deadline:
                     limit = protocol.fit_timeout_s if job.phase == "fit" else protocol.predict_timeout_s
-                    why = (f"{job.phase}: timed out after {limit:g} s "
-                           f"(timeouts.{job.phase}_s of protocol {protocol.name})")
+                    why = (
+                        f"{job.phase}: timed out after {limit:g} s (timeouts.{job.phase}_s of protocol {protocol.name})"
+                    )
                     finished = True
                 if finished:
                     _stop(job)
@@ -762,8 +835,9 @@ def _stop(job: _Job) -> None:
 _RAY_CACHE: DataCache | None = None
 
 
-def _ray_task(model_spec_str: str, name: str, protocol: Protocol, cell: Cell, zero_shot: bool,
-              budget: dict[str, Any]) -> dict[str, Any]:
+def _ray_task(
+    model_spec_str: str, name: str, protocol: Protocol, cell: Cell, zero_shot: bool, budget: dict[str, Any]
+) -> dict[str, Any]:
     """A Ray task: load its data on the worker (cached per worker process), run inline, score."""
     global _RAY_CACHE
     if _RAY_CACHE is None:
@@ -788,9 +862,17 @@ def _ray_task(model_spec_str: str, name: str, protocol: Protocol, cell: Cell, ze
 
 
 def run_ray(
-    model: ModelSpec, protocol: Protocol, cells: list[Cell], *, name: str, zero_shot: bool,
-    address: str | None, on_record: Callable[[dict[str, Any]], None], on_start: Callable[[Cell], None],
-    cache: DataCache, num_cpus: int | None = None,
+    model: ModelSpec,
+    protocol: Protocol,
+    cells: list[Cell],
+    *,
+    name: str,
+    zero_shot: bool,
+    address: str | None,
+    on_record: Callable[[dict[str, Any]], None],
+    on_start: Callable[[Cell], None],
+    cache: DataCache,
+    num_cpus: int | None = None,
 ) -> None:
     """Ray tasks, at most one per CPU in flight so that a task's deadline counts from its start."""
     try:
@@ -820,19 +902,32 @@ def run_ray(
             try:
                 rec = ray.get(ref)
             except Exception as exc:  # noqa: BLE001 - a dead worker fails this run only
-                rec = make_record(name=name, protocol=protocol, cell=cell, data=None, status="failed",
-                                  error=f"ray task failed: {_short_tb(exc)}",
-                                  dataset_sha256=_sha_for(cache, cell.dataset))
+                rec = make_record(
+                    name=name,
+                    protocol=protocol,
+                    cell=cell,
+                    data=None,
+                    status="failed",
+                    error=f"ray task failed: {_short_tb(exc)}",
+                    dataset_sha256=_sha_for(cache, cell.dataset),
+                )
             on_record(rec)
         now = time.monotonic()
         for ref, (cell, t0) in list(inflight.items()):
             if now - t0 > limit:
                 ray.cancel(ref, force=True)
                 inflight.pop(ref)
-                on_record(make_record(
-                    name=name, protocol=protocol, cell=cell, data=None, status="failed",
-                    error=f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray engine)",
-                    dataset_sha256=_sha_for(cache, cell.dataset)))
+                on_record(
+                    make_record(
+                        name=name,
+                        protocol=protocol,
+                        cell=cell,
+                        data=None,
+                        status="failed",
+                        error=f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray)",
+                        dataset_sha256=_sha_for(cache, cell.dataset),
+                    )
+                )
 
 
 def _sha_for(cache: DataCache, d: DatasetEntry) -> str | None:
@@ -855,12 +950,15 @@ class RunSummary:
     def __str__(self) -> str:
         c = ", ".join(f"{v} {k}" for k, v in self.counts.items() if v) or "nothing new"
         rep = f"; repaired a cut last line ({self.repaired_bytes} bytes)" if self.repaired_bytes else ""
-        return (f"{self.folder / RESULTS_FILE}: {self.total} runs in the matrix, {self.skipped} already done, "
-                f"{c} in {self.seconds:.1f} s{rep}")
+        return (
+            f"{self.folder / RESULTS_FILE}: {self.total} runs in the matrix, {self.skipped} already done, "
+            f"{c} in {self.seconds:.1f} s{rep}"
+        )
 
 
-def prepare_submission(folder: Path, model: ModelSpec, *, name: str, kind: str | None,
-                       overrides: dict[str, Any]) -> Submission:
+def prepare_submission(
+    folder: Path, model: ModelSpec, *, name: str, kind: str | None, overrides: dict[str, Any]
+) -> Submission:
     """Use the folder's submission.yaml if there is one (validated), else write it from defaults."""
     path = folder / SUBMISSION_FILE
     if path.exists():
@@ -887,11 +985,21 @@ def prepare_submission(folder: Path, model: ModelSpec, *, name: str, kind: str |
 
 
 def run_benchmark(
-    model_spec: str, protocol: Protocol, *, results_dir: str | Path = "leaderboard/results",
-    name: str | None = None, kind: str | None = None, datasets: list[str] | None = None,
-    engine: str = "local", workers: int = 1, address: str | None = None, progress: bool = True,
-    retry_failed: bool = False, submission_overrides: dict[str, Any] | None = None,
-    loader: Callable[..., Any] | None = None, ray_num_cpus: int | None = None,
+    model_spec: str,
+    protocol: Protocol,
+    *,
+    results_dir: str | Path = "leaderboard/results",
+    name: str | None = None,
+    kind: str | None = None,
+    datasets: list[str] | None = None,
+    engine: str = "local",
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    submission_overrides: dict[str, Any] | None = None,
+    loader: Callable[..., Any] | None = None,
+    ray_num_cpus: int | None = None,
 ) -> RunSummary:
     """Run (or resume) the protocol's matrix for one model; returns what was done.
 
@@ -913,23 +1021,30 @@ def run_benchmark(
                 raise ValueError(
                     f"{rf.path}: line {i} was run under protocol {protocol.name} with hash {r.get('protocol_sha256')}, "
                     f"but {protocol.path} now hashes to {protocol.sha256}; scores of different protocol versions "
-                    "are not comparable: move the old results away or use another --results-dir")
+                    "are not comparable: move the old results away or use another --results-dir"
+                )
         if retry_failed and any(r.get("status") == "failed" for r in records):
             records = [r for r in records if r.get("status") != "failed"]
             rf.rewrite(records)
         done = {run_key(r) for r in records}
         cells = [Cell(d, f, r, protocol.seed + r) for d, f, r in protocol.cells(zero_shot, datasets)]
         if datasets and not cells:
-            raise KeyError(f"--datasets {datasets}: none of them is in protocol {protocol.name} "
-                           f"({', '.join(d.key for d in protocol.datasets)})")
-        pending = [c for c in cells if (protocol.name, name, c.dataset.id, c.dataset.preset,
-                                        round(c.fraction, 6), c.repeat) not in done]
+            raise KeyError(
+                f"--datasets {datasets}: none of them is in protocol {protocol.name} "
+                f"({', '.join(d.key for d in protocol.datasets)})"
+            )
+        pending = [
+            c
+            for c in cells
+            if (protocol.name, name, c.dataset.id, c.dataset.preset, round(c.fraction, 6), c.repeat) not in done
+        ]
         counts = dict.fromkeys(STATUSES, 0)
         cache = DataCache(loader or _load, progress=progress)
         # load (and build where missing) every test and validation split before the bar starts
-        for d in {c.dataset.key: c.dataset for c in pending}.values():
-            cache.split(d, "test")
-            cache.split(d, "val")
+        for c in pending:
+            cache.split(c.dataset, "test")
+            if c.fraction > 0:
+                cache.split(c.dataset, "val")
 
         bar = None
         if progress and pending:
@@ -948,22 +1063,48 @@ def run_benchmark(
             if bar is not None:
                 bar.update(1)
                 if rec["status"] == "failed":
-                    bar.write(f"failed: {name} {rec['dataset']} f={rec['fraction']:g} r={rec['repeat']}: "
-                              f"{rec['error']}")
+                    bar.write(
+                        f"failed: {name} {rec['dataset']} f={rec['fraction']:g} r={rec['repeat']}: {rec['error']}"
+                    )
 
         try:
             if not pending:
                 pass
             elif engine == "local":
-                run_local(model, protocol, pending, name=name, zero_shot=zero_shot, workers=max(1, workers),
-                          on_record=on_record, on_start=on_start, cache=cache)
+                run_local(
+                    model,
+                    protocol,
+                    pending,
+                    name=name,
+                    zero_shot=zero_shot,
+                    workers=max(1, workers),
+                    on_record=on_record,
+                    on_start=on_start,
+                    cache=cache,
+                )
             elif engine == "ray":
-                run_ray(model, protocol, pending, name=name, zero_shot=zero_shot, address=address,
-                        on_record=on_record, on_start=on_start, cache=cache, num_cpus=ray_num_cpus)
+                run_ray(
+                    model,
+                    protocol,
+                    pending,
+                    name=name,
+                    zero_shot=zero_shot,
+                    address=address,
+                    on_record=on_record,
+                    on_start=on_start,
+                    cache=cache,
+                    num_cpus=ray_num_cpus,
+                )
             else:
                 raise ValueError(f"--engine {engine!r}: expected local or ray")
         finally:
             if bar is not None:
                 bar.close()
-        return RunSummary(folder=folder, total=len(cells), skipped=len(cells) - len(pending), counts=counts,
-                          repaired_bytes=repaired, seconds=time.monotonic() - t_begin)
+        return RunSummary(
+            folder=folder,
+            total=len(cells),
+            skipped=len(cells) - len(pending),
+            counts=counts,
+            repaired_bytes=repaired,
+            seconds=time.monotonic() - t_begin,
+        )

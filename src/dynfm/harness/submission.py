@@ -97,8 +97,13 @@ def parse_submission(raw: Any, where: str) -> Submission:
         if not isinstance(v, str):
             raise _err(where, fld, f"must be a string, got {v!r}")
     return Submission(
-        name=name, kind=kind, trained_on_eval_data=leak, pretraining_data=pre, n_params=n_params,
-        code=raw.get("code") or "", notes=raw.get("notes") or "",
+        name=name,
+        kind=kind,
+        trained_on_eval_data=leak,
+        pretraining_data=pre,
+        n_params=n_params,
+        code=raw.get("code") or "",
+        notes=raw.get("notes") or "",
     )
 
 

@@ -1,0 +1,202 @@
+"""The claims table: each finding of the paper (PAPER.md, "Findings to reproduce") against the results.
+
+Each claim is turned into a test on the aggregated entries (`tables.Entry`) of one protocol and
+gets a verdict — ``holds``, ``fails`` or ``not measured`` (the models or datasets it needs have
+no results) — with the numbers that decided it, so a reader can check the verdict. The roles
+are the built-in submissions: Ft = ``fm-ft``, Pre = ``fm-pre``, ``lr``, ``fnn``, ST = ``st``.
+Where the paper's wording is qualitative, the test is stated in the table:
+
+* "lowest median MSE / narrowest range at every fraction": Ft against every other trained,
+  ranked model at the same fraction, on every dataset Ft was run on; range = max − min (the
+  paper's "range of MSE values across the worst and best runs");
+* "Pre beats LR on the fixed cart-pole": Pre's zero-shot median below LR's at every fraction;
+* "comparable to the FNN at low data": Pre's median at most 2× the FNN's at the smallest fraction;
+* "weak where actions matter": on every dataset with inputs, Pre's median above those of Ft and
+  the FNN at the smallest fraction ("not competitive");
+* "the best ST run can beat Ft at 100 % on hardware, while Ft's median stays better": on the
+  hardware cart-pole at fraction 1, min(ST) < min(Ft) and median(Ft) < median(ST).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from dynfm.leaderboard.tables import Entry, fmt, pct
+
+FT, PRE, LR, FNN, ST = "fm-ft", "fm-pre", "lr", "fnn", "st"
+FIXED = "cartpole-fixed-zero"
+WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
+HW_CARTPOLE = "cartpole-hw"
+HOLDS, FAILS, NOT_MEASURED = "holds", "fails", "not measured"
+
+
+@dataclass
+class Claim:
+    id: str
+    finding: str
+    test: str
+    verdict: str
+    evidence: str
+
+
+def _base(ds: str) -> str:
+    """``cartpole-hw@v1+small`` → ``cartpole-hw``: claims are about a system, any version or preset."""
+    return ds.split("@")[0]
+
+
+class _View:
+    def __init__(self, entries: list[Entry], protocol: str) -> None:
+        self.e = [e for e in entries if e.protocol == protocol and e.median is not None]
+
+    def get(self, model: str, ds_base: str, frac: float) -> list[Entry]:
+        return [e for e in self.e if e.model == model and _base(e.dataset) == ds_base and e.fraction == frac]
+
+    def one(self, model: str, ds_base: str, frac: float) -> Entry | None:
+        got = self.get(model, ds_base, frac)
+        return got[0] if got else None
+
+    def datasets_of(self, model: str) -> list[str]:
+        return sorted({_base(e.dataset) for e in self.e if e.model == model})
+
+    def fracs(self, ds_base: str) -> list[float]:
+        return sorted({e.fraction for e in self.e if _base(e.dataset) == ds_base and e.fraction > 0})
+
+
+def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str) -> tuple[str, str]:
+    checks, losses = 0, []
+    for ds in v.datasets_of(FT):
+        for f in v.fracs(ds):
+            ft = v.one(FT, ds, f)
+            if ft is None:
+                continue
+            rivals = [e for e in v.e if _base(e.dataset) == ds and e.fraction == f and e.model != FT and e.ranked]
+            if not rivals:
+                continue
+            checks += 1
+            best = min(rivals, key=stat)
+            if stat(best) <= stat(ft):
+                losses.append(f"{ds} {pct(f)}: {best.model} {fmt(stat(best))} ≤ Ft {fmt(stat(ft))}")
+    if not checks:
+        return NOT_MEASURED, "needs fm-ft and another trained model at the same fraction"
+    if losses:
+        return FAILS, f"Ft is not the {what} in {len(losses)} of {checks} cells: " + "; ".join(losses[:4])
+    return HOLDS, f"Ft has the {what} in all {checks} (dataset, fraction) cells"
+
+
+def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
+    """The claims table of one protocol."""
+    v = _View(entries, protocol)
+    out = []
+
+    verdict, ev = _ft_best_everywhere(v, lambda e: e.median, "lowest median MSE")
+    out.append(
+        Claim(
+            "F1",
+            "The fine-tuned model (Ft) has the lowest median MSE at every data fraction.",
+            "median(Ft) < median(every other trained model), each dataset and fraction",
+            verdict,
+            ev,
+        )
+    )
+    verdict, ev = _ft_best_everywhere(v, lambda e: e.max - e.min, "narrowest MSE range")
+    out.append(
+        Claim(
+            "F2",
+            "Ft has the narrowest MSE range (worst − best run) at every data fraction.",
+            "max − min over repeats of Ft < that of every other trained model",
+            verdict,
+            ev,
+        )
+    )
+
+    # F3: Pre beats LR on the fixed cart-pole
+    pre = v.one(PRE, FIXED, 0.0)
+    lrs = [v.one(LR, FIXED, f) for f in v.fracs(FIXED)]
+    lrs = [e for e in lrs if e is not None]
+    if pre is None or not lrs:
+        verdict, ev = NOT_MEASURED, f"needs fm-pre and lr on {FIXED}"
+    else:
+        worse = [e for e in lrs if e.median <= pre.median]
+        verdict = FAILS if worse else HOLDS
+        ev = f"Pre {fmt(pre.median)} vs lr " + ", ".join(f"{fmt(e.median)} at {pct(e.fraction)}" for e in lrs)
+    out.append(
+        Claim(
+            "F3",
+            "The pretrained model (Pre), zero-shot, beats linear regression on the fixed cart-pole.",
+            f"median(Pre, 0 %) < median(lr) at every fraction, {FIXED}",
+            verdict,
+            ev,
+        )
+    )
+
+    # F4: Pre comparable to the FNN at low data (fixed cart-pole)
+    fr = v.fracs(FIXED)
+    fnn = v.one(FNN, FIXED, fr[0]) if fr else None
+    if pre is None or fnn is None:
+        verdict, ev = NOT_MEASURED, f"needs fm-pre and fnn on {FIXED}"
+    else:
+        ratio = pre.median / fnn.median
+        verdict = HOLDS if ratio <= 2.0 else FAILS
+        ev = f"Pre {fmt(pre.median)} / fnn {fmt(fnn.median)} at {pct(fnn.fraction)} = {ratio:.2f}"
+    out.append(
+        Claim(
+            "F4",
+            "Pre is comparable to the FNN at low data on the fixed cart-pole.",
+            f"median(Pre) ≤ 2 × median(fnn) at the smallest fraction, {FIXED}",
+            verdict,
+            ev,
+        )
+    )
+
+    # F5: Pre weak where actions matter
+    checks, fails, notes = 0, [], []
+    for ds in WITH_ACTIONS:
+        p = v.one(PRE, ds, 0.0)
+        fr = v.fracs(ds)
+        if p is None or not fr:
+            continue
+        rivals = [e for e in (v.one(FT, ds, fr[0]), v.one(FNN, ds, fr[0])) if e is not None]
+        if not rivals:
+            continue
+        checks += 1
+        notes.append(f"{ds}: Pre {fmt(p.median)} vs " + ", ".join(f"{e.model} {fmt(e.median)}" for e in rivals))
+        if any(p.median <= e.median for e in rivals):  # Pre as good as a trained model: competitive
+            fails.append(ds)
+    if not checks:
+        verdict, ev = NOT_MEASURED, "needs fm-pre and fm-ft or fnn on a dataset with inputs"
+    else:
+        verdict = FAILS if fails else HOLDS
+        ev = "; ".join(notes) + (f" — Pre competitive on {', '.join(fails)}" if fails else "")
+    out.append(
+        Claim(
+            "F5",
+            "Pre is weak where actions matter (it was pretrained with u ≡ 0).",
+            "median(Pre) > median(Ft) and median(fnn) at the smallest fraction, each dataset with inputs",
+            verdict,
+            ev,
+        )
+    )
+
+    # F6: hardware, 100 %: best ST run beats Ft, Ft's median stays better
+    st, ft = v.one(ST, HW_CARTPOLE, 1.0), v.one(FT, HW_CARTPOLE, 1.0)
+    if st is None or ft is None:
+        verdict, ev = NOT_MEASURED, f"needs st and fm-ft at 100 % on {HW_CARTPOLE}"
+    else:
+        a, b = st.min < ft.min, ft.median < st.median
+        verdict = HOLDS if a and b else FAILS
+        ev = (
+            f"best run: st {fmt(st.min)} vs Ft {fmt(ft.min)} ({'st better' if a else 'Ft better'}); "
+            f"median: Ft {fmt(ft.median)} vs st {fmt(st.median)} ({'Ft better' if b else 'st better'})"
+        )
+    out.append(
+        Claim(
+            "F6",
+            "On the hardware cart-pole at 100 % data, the best small-transformer run beats Ft, "
+            "while Ft's median stays better.",
+            f"min(st) < min(Ft) and median(Ft) < median(st), {HW_CARTPOLE}, fraction 1",
+            verdict,
+            ev,
+        )
+    )
+    return out

@@ -1,0 +1,72 @@
+"""``dynfm plot mse-range``: the paper's MSE-range figure for one dataset, from results folders.
+
+Unlike ``leaderboard build`` it does not insist on validated, complete submissions: a figure of
+a run that is still going (or of a model under development) is what one wants to look at.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from dynfm.harness.runner import RESULTS_FILE, ResultsFile
+from dynfm.harness.submission import FILENAME, Submission, SubmissionError, load_submission
+from dynfm.leaderboard import plots, tables
+from dynfm.leaderboard.validate import find_submissions
+
+
+def load_results(dirs: list[str | Path]) -> list[tuple[Submission, list[dict[str, Any]]]]:
+    """(submission, records) of each results folder; a missing submission.yaml defaults the kind."""
+    out = []
+    for d in dirs:
+        for folder in find_submissions(d):
+            recs = ResultsFile(folder / RESULTS_FILE).read() if (folder / RESULTS_FILE).exists() else []
+            try:
+                sub = load_submission(folder / FILENAME)
+            except (FileNotFoundError, SubmissionError):
+                sub = Submission(name=folder.name, kind="from-scratch")
+            out.append((sub, recs))
+    return out
+
+
+def cmd_mse_range(args: argparse.Namespace) -> int:
+    subs = load_results(args.results)
+    entries = tables.aggregate(subs)
+    wanted = args.dataset
+    keys = sorted({(e.protocol, e.dataset) for e in entries})
+    match = [
+        (p, d)
+        for p, d in keys
+        if (args.protocol in (None, p)) and (d == wanted or d.split("@")[0] == wanted or d.split("+")[0] == wanted)
+    ]
+    if not match:
+        have = ", ".join(f"{d} ({p})" for p, d in keys) or "none"
+        raise KeyError(
+            f"no results for dataset {wanted!r}{' in protocol ' + args.protocol if args.protocol else ''}; have: {have}"
+        )
+    if len(match) > 1:
+        raise ValueError(f"dataset {wanted!r} matches {match}: give --protocol and the full id@version[+preset]")
+    proto, ds = match[0]
+    out = Path(args.out or f"{ds.replace('@', '-').replace('+', '-')}-{proto}-mse-range.png")
+    plots.mse_range_plot(entries, proto, ds, out, title=args.title)
+    print(f"wrote {out}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``mse-range`` to ``dynfm plot``."""
+    p = subparsers.add_parser(
+        "mse-range", help="MSE range over repeats per model and data fraction (paper Fig. 4-5)", description=__doc__
+    )
+    p.add_argument("--dataset", required=True, help="dataset id (e.g. cartpole-fixed-zero, or id@v1+small)")
+    p.add_argument(
+        "--results",
+        nargs="+",
+        default=["leaderboard/results"],
+        help="results folders, or folders of them (default leaderboard/results)",
+    )
+    p.add_argument("--protocol", help="protocol name when the results hold several")
+    p.add_argument("--out", help="PNG path (default <dataset>-<protocol>-mse-range.png)")
+    p.add_argument("--title")
+    p.set_defaults(func=cmd_mse_range)

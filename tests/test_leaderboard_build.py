@@ -1,0 +1,168 @@
+"""Tables, claims, plots and the static page built from real (toy) runs."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynfm.harness.runner import ResultsFile
+from dynfm.leaderboard import claims, tables
+from dynfm.leaderboard.cli import build_leaderboard
+from dynfm.leaderboard.tables import Entry
+from test_harness_toys import make_results, toy_sha
+
+
+@pytest.fixture(scope="module")
+def board(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    root = tmp_path_factory.mktemp("board")
+    bench, results = make_results(root)
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DYNFM_BENCHMARK", str(bench))
+    res = build_leaderboard(results, root / "leaderboard", current_sha=toy_sha)
+    yield res, results
+    mp.undo()
+
+
+def test_build_writes_everything(board) -> None:  # noqa: ANN001
+    res, _ = board
+    assert len(res.valid) == 6 and not res.refused
+    out = res.out
+    for name in ("README.md", "index.html", "leaderboard.csv"):
+        assert (out / name).stat().st_size > 0
+    pngs = sorted((out / "plots" / "toy").glob("*.png"))
+    assert len(pngs) == 6  # 2 datasets x (mse-range, error-per-step, trajectory)
+    for p in pngs:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    readme = (out / "README.md").read_text()
+    assert "## Protocol `toy`" in readme and "### Claims of the paper" in readme
+    assert "![MSE range over repeats (median marked)](plots/toy/toy-a-v1-mse-range.png)" in readme
+
+
+def test_table_numbers_are_the_records_statistics(board) -> None:  # noqa: ANN001
+    res, results = board
+    recs = [
+        r
+        for r in ResultsFile(results / "fnn" / "results.jsonl").read()
+        if r["dataset"] == "toy-a@v1" and r["fraction"] == 0.25
+    ]
+    mse = np.array([r["mse"] for r in recs])
+    (e,) = [e for e in res.entries if e.model == "fnn" and e.dataset == "toy-a@v1" and e.fraction == 0.25]
+    assert e.n == 3
+    assert e.median == pytest.approx(np.median(mse)) and e.min == pytest.approx(mse.min())
+    assert e.max == pytest.approx(mse.max()) and e.std == pytest.approx(mse.std(ddof=1))
+    assert (e.q1, e.q3) == pytest.approx(tuple(np.percentile(mse, [25, 75])))
+    (lr,) = [x for x in res.entries if x.model == "lr" and x.dataset == "toy-a@v1" and x.fraction == 0.25]
+    assert e.skill == pytest.approx(1 - e.median / lr.median)
+    rows = list(csv.DictReader((res.out / "leaderboard.csv").open()))
+    row = next(r for r in rows if r["model"] == "fnn" and r["dataset"] == "toy-a@v1" and r["fraction"] == "0.25")
+    assert float(row["median"]) == pytest.approx(e.median)
+
+
+def test_ranks_follow_the_median_and_references_are_not_ranked(board) -> None:  # noqa: ANN001
+    res, _ = board
+    for ds in ("toy-a@v1", "toy-b@v1"):
+        for f in (0.25, 1.0):
+            col = [e for e in res.entries if e.dataset == ds and e.fraction in (f, 0.0) and e.ranked]
+            by_median = sorted(col, key=lambda e: e.median)
+            trained = [e for e in by_median if e.fraction == f]
+            assert [e.rank for e in trained] == sorted(e.rank for e in trained)
+            assert trained[0].rank == 1 + sum(e.median < trained[0].median for e in col if e.fraction == 0.0)
+    oracle = [e for e in res.entries if e.model == "oracle"]
+    assert oracle and all(e.rank is None for e in oracle)
+    na = next(e for e in oracle if e.dataset == "toy-b@v1")
+    assert na.n == 0 and na.n_na == 1
+
+
+def test_overall_ranking(board) -> None:  # noqa: ANN001
+    res, _ = board
+    st = tables.overall(res.entries)
+    assert [s.position for s in st] == list(range(1, len(st) + 1))
+    assert "oracle" not in {s.model for s in st}
+    assert st[0].mean_rank <= st[-1].mean_rank
+    lr = next(s for s in st if s.model == "lr")
+    assert lr.lr_ratio == pytest.approx(1.0)
+
+
+def test_html_is_self_contained(board) -> None:  # noqa: ANN001
+    res, _ = board
+    page = (res.out / "index.html").read_text()
+    assert "Content-Security-Policy" in page and "default-src 'none'" in page
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", page)
+    assert not re.search(r"url\(", page)
+    assert page.count('src="data:image/png;base64,') == 6
+    assert 'class="sortable"' in page
+
+
+def test_plot_cli_mse_range(board, tmp_path: Path) -> None:  # noqa: ANN001
+    from dynfm.leaderboard import plot_cli
+
+    _, results = board
+    parser = argparse.ArgumentParser()
+    plot_cli.register(parser.add_subparsers())
+    out = tmp_path / "fig.png"
+    args = parser.parse_args(["mse-range", "--dataset", "toy-b", "--results", str(results), "--out", str(out)])
+    assert args.func(args) == 0 and out.read_bytes()[:4] == b"\x89PNG"
+    args = parser.parse_args(["mse-range", "--dataset", "nope", "--results", str(results)])
+    with pytest.raises(KeyError, match="no results for dataset 'nope'"):
+        args.func(args)
+
+
+def _e(model: str, ds: str, f: float, med: float, lo: float, hi: float, kind: str = "from-scratch") -> Entry:
+    return Entry(protocol="p", dataset=ds, model=model, kind=kind, fraction=f, n=3, n_na=0, median=med, min=lo, max=hi)
+
+
+FIX, HW = "cartpole-fixed-zero@v1", "cartpole-hw@v1+small"
+
+
+def paper_like() -> list[Entry]:
+    """Entries shaped like the paper's findings."""
+    out = []
+    for ds in (FIX, HW):
+        for f, s in ((0.02, 10.0), (0.1, 3.0), (1.0, 1.0)):
+            out += [
+                _e("fm-ft", ds, f, 1.0 * s, 0.9 * s, 1.2 * s, "fine-tuned"),
+                _e("lr", ds, f, 20.0 * s, 10 * s, 40 * s),
+                _e("fnn", ds, f, 5.0 * s, 2 * s, 9 * s),
+                _e("st", ds, f, 3.0 * s, 0.85 * s if (ds == HW and f == 1.0) else 1.5 * s, 8 * s),
+            ]
+    out += [_e("fm-pre", FIX, 0.0, 15.0, 15.0, 15.0, "zero-shot"), _e("fm-pre", HW, 0.0, 500.0, 500, 500, "zero-shot")]
+    return out
+
+
+def verdicts(entries: list[Entry]) -> dict[str, str]:
+    return {c.id: c.verdict for c in claims.evaluate(entries, "p")}
+
+
+def test_claims_hold_on_paper_like_results() -> None:
+    v = verdicts(paper_like())
+    assert v == {"F1": "holds", "F2": "holds", "F3": "holds", "F4": "holds", "F5": "holds", "F6": "holds"}, v
+
+
+def test_claims_fail_when_the_numbers_say_so() -> None:
+    es = paper_like()
+    for e in es:
+        if e.model == "fnn" and e.dataset == FIX and e.fraction == 0.1:
+            e.median, e.min, e.max = 2.0, 1.99, 2.01  # beats Ft's median and range there
+        if e.model == "fm-pre" and e.dataset == FIX:
+            e.median = 120.0  # worse than lr at 100 % (20), and more than 2x fnn at 2 % (50)
+        if e.model == "fm-pre" and e.dataset == HW:
+            e.median = 1.0  # competitive where actions matter
+    v = verdicts(es)
+    assert v["F1"] == "fails" and v["F2"] == "fails"
+    assert v["F3"] == "fails"
+    assert v["F4"] == "fails"
+    assert v["F5"] == "fails" and v["F6"] == "holds"
+    ev = {c.id: c.evidence for c in claims.evaluate(es, "p")}
+    assert "cartpole-fixed-zero 10 %: fnn 2" in ev["F1"]
+
+
+def test_claims_not_measured_without_the_models() -> None:
+    es = [e for e in paper_like() if e.model in ("lr", "fnn")]
+    assert set(verdicts(es).values()) == {"not measured"}
+    es = [e for e in paper_like() if e.model != "st"]
+    assert verdicts(es)["F6"] == "not measured"
