@@ -54,6 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             workers=args.workers,
             address=args.address,
             progress=not args.no_progress,
+            device=args.device,
             retry_failed=args.retry_failed,
             submission_overrides=overrides,
         )
@@ -100,6 +101,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--code", help="submission.yaml code (URL or path of the model's code)")
     p.add_argument("--notes", help="submission.yaml notes")
+    p.add_argument("--device", help="e.g. cuda: given to models whose constructor takes `device` (not hashed)")
     p.add_argument("--retry-failed", action="store_true", help="drop failed records and run them again")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)

@@ -99,6 +99,44 @@ class ModelSpec:
         """Instantiate with the protocol's budget, keeping only kwargs the constructor accepts."""
         return self.factory(**filter_kwargs(self.factory, budget, builtin=self.builtin))
 
+    def signature_target(self) -> Any:
+        """The class whose constructor takes the options (the built-in class for a built-in name)."""
+        if self.builtin:
+            try:
+                from dynfm.models.registry import builtin_class
+
+                return builtin_class(self.spec)
+            except (ImportError, KeyError, AttributeError):
+                return None
+        return self.factory
+
+    def budget(self, protocol: Protocol, name: str, device: str | None = None) -> dict[str, Any]:
+        """The protocol's options for this model (+ ``device``), checked before any run starts.
+
+        A built-in model gets exactly its entry of ``budgets`` and an option it does not take is
+        an error naming the field; another model's options are filtered to what it accepts (the
+        ``"*"`` entry is generic). ``device`` goes only to constructors that take it.
+        """
+        key = self.name if self.builtin else name
+        opts = protocol.budget(key)
+        target = self.signature_target()
+        try:
+            sig = inspect.signature(target) if target is not None else None
+        except (TypeError, ValueError):
+            sig = None
+        var_kw = sig is None or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+        if self.builtin and sig is not None and not var_kw:
+            unknown = sorted(set(opts) - set(sig.parameters))
+            if unknown:
+                raise ValueError(
+                    f"{protocol.path}: field 'budgets.{key}': {self.spec} takes no option(s) {unknown}; "
+                    f"it takes {sorted(n for n in sig.parameters if n != 'self')}"
+                )
+        if device:
+            if sig is not None and (var_kw or "device" in sig.parameters):
+                opts["device"] = device
+        return opts
+
     def zero_shot(self, kind: str) -> bool:
         """Runs at fraction 0: zero-shot submissions and references, unless the class says otherwise."""
         if self.zero_shot_attr is not None:
@@ -756,12 +794,12 @@ def run_local(
     on_record: Callable[[dict[str, Any]], None],
     on_start: Callable[[Cell], None],
     cache: DataCache,
+    budget: dict[str, Any],
 ) -> None:
     """N child processes at a time; each run's fit and predict are killed at their deadlines."""
     ctx = _mp_context()
     pass_spec = model if ctx.get_start_method() == "fork" else None
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
-    budget = protocol.budget(model.name if model.builtin else name)
     queue = list(cells)
     running: list[_Job] = []
     try:
@@ -832,17 +870,23 @@ def _stop(job: _Job) -> None:
         job.proc.join(5)
 
 
-_RAY_CACHE: DataCache | None = None
+_RAY_CACHES: dict[Any, DataCache] = {}
 
 
 def _ray_task(
-    model_spec_str: str, name: str, protocol: Protocol, cell: Cell, zero_shot: bool, budget: dict[str, Any]
+    model_spec_str: str,
+    name: str,
+    protocol: Protocol,
+    cell: Cell,
+    zero_shot: bool,
+    budget: dict[str, Any],
+    loader: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
     """A Ray task: load its data on the worker (cached per worker process), run inline, score."""
-    global _RAY_CACHE
-    if _RAY_CACHE is None:
-        _RAY_CACHE = DataCache()
-    data = _RAY_CACHE.run_data(protocol, cell, zero_shot=zero_shot)
+    key = None if loader is None else getattr(loader, "__qualname__", repr(loader))
+    if key not in _RAY_CACHES:
+        _RAY_CACHES[key] = DataCache(loader or _load)
+    data = _RAY_CACHES[key].run_data(protocol, cell, zero_shot=zero_shot)
     events: list[tuple] = []
     try:
         spec = resolve_model(model_spec_str)
@@ -873,6 +917,7 @@ def run_ray(
     on_start: Callable[[Cell], None],
     cache: DataCache,
     num_cpus: int | None = None,
+    budget: dict[str, Any] | None = None,
 ) -> None:
     """Ray tasks, at most one per CPU in flight so that a task's deadline counts from its start."""
     try:
@@ -886,7 +931,7 @@ def run_ray(
             ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
     slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
-    budget = protocol.budget(model.name if model.builtin else name)
+    custom_loader = None if cache.loader is _load else cache.loader  # tests and custom sources only
     limit = protocol.fit_timeout_s + protocol.predict_timeout_s
     queue = list(cells)
     inflight: dict[Any, tuple[Cell, float]] = {}
@@ -894,7 +939,7 @@ def run_ray(
         while queue and len(inflight) < slots:
             cell = queue.pop(0)
             on_start(cell)
-            ref = remote.remote(model.spec, name, protocol, cell, zero_shot, budget)
+            ref = remote.remote(model.spec, name, protocol, cell, zero_shot, budget or {}, custom_loader)
             inflight[ref] = (cell, time.monotonic())
         ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
         for ref in ready:
@@ -1000,6 +1045,7 @@ def run_benchmark(
     submission_overrides: dict[str, Any] | None = None,
     loader: Callable[..., Any] | None = None,
     ray_num_cpus: int | None = None,
+    device: str | None = None,
 ) -> RunSummary:
     """Run (or resume) the protocol's matrix for one model; returns what was done.
 
@@ -1008,6 +1054,7 @@ def run_benchmark(
     t_begin = time.monotonic()
     model = resolve_model(model_spec)
     name = name or model.name
+    budget = model.budget(protocol, name, device)
     folder = Path(results_dir) / name
     folder.mkdir(parents=True, exist_ok=True)
     with FolderLock(folder):
@@ -1081,6 +1128,7 @@ def run_benchmark(
                     on_record=on_record,
                     on_start=on_start,
                     cache=cache,
+                    budget=budget,
                 )
             elif engine == "ray":
                 run_ray(
@@ -1094,6 +1142,7 @@ def run_benchmark(
                     on_start=on_start,
                     cache=cache,
                     num_cpus=ray_num_cpus,
+                    budget=budget,
                 )
             else:
                 raise ValueError(f"--engine {engine!r}: expected local or ray")

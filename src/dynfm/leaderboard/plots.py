@@ -81,8 +81,9 @@ def mse_range_plot(
             ax.vlines(x, e.min, e.max, color=color(m), lw=2.2, alpha=0.85)
             for y in (e.min, e.max):
                 ax.plot([x - width * 0.35, x + width * 0.35], [y, y], color=color(m), lw=1)
-            ax.plot(x, e.median, "o", color=color(m), ms=5, mec="white", mew=0.8,
-                    label=None if m in labelled else label(m))
+            ax.plot(
+                x, e.median, "o", color=color(m), ms=5, mec="white", mew=0.8, label=None if m in labelled else label(m)
+            )
             labelled.add(m)
     ax.set_yscale("log")
     ax.set_xticks(range(len(fracs)), [pct(f) for f in fracs])
