@@ -84,3 +84,29 @@ def test_ray_engine_on_a_local_instance(tmp_path: Path, monkeypatch: pytest.Monk
     finally:
         ray.shutdown()
     assert m.sha256 == reference.sha256
+
+
+def test_a_split_that_comes_out_empty_is_an_error(definitions: Path) -> None:
+    import numpy as np
+    import yaml
+
+    from dynfm.data.builders import ShardData, ShardSpec, register_builder
+    from dynfm.data.trajectory import DataError
+
+    @register_builder("test-empty-val")
+    class _Builder:
+        def plan(self, cfg, ctx):
+            return [ShardSpec("train", 0, 1, n=3), ShardSpec("val", 0, 2, n=0)]
+
+        def build_shard(self, cfg, spec, ctx):
+            n = spec.n
+            return ShardData(x=np.zeros((n, 4, 1), np.float32), u=np.zeros((n, 4, 1), np.float32),
+                             dt=np.ones(n, np.float32), params=["{}"] * n)
+
+    folder = definitions / "tiny"
+    folder.mkdir()
+    cfg = {"id": "tiny", "version": "v1", "builder": "test-empty-val", "seed": 1, "splits": {},
+           "schema": {"L": 4, "d_x": 1, "d_u": 1}}
+    (folder / "config.yaml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(DataError, match=r"split\(s\) \['val'\] came out empty"):
+        build_dataset("tiny", progress=False)

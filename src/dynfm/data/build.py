@@ -211,10 +211,18 @@ def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: Bu
     files, splits, counts = [], {}, {}
     stats = _Stats()
     ids_of: dict[str, int] = {}
+    rows_per_split: dict[str, int] = {}
     for s in plan:  # ids follow plan order
         n = int(parquet.read_meta(parts / f"{s.key}.parquet")["rows"])
         ids_of[s.key] = next_id
         next_id += n
+        rows_per_split[s.split] = rows_per_split.get(s.split, 0) + n
+    empty = sorted(k for k, v in rows_per_split.items() if v == 0)
+    if empty:
+        raise DataError(
+            f"{d.folder / 'config.yaml'}: split(s) {empty} came out empty (every source refused or filtered?); "
+            "see the warnings above — no manifest was written"
+        )
     for split, specs in per_split.items():
         splits[split] = []
         for j, s in enumerate(specs):
