@@ -224,13 +224,23 @@ def resolve_model(spec: str) -> ModelSpec:
         get = getattr(_models, "get", None)
         if get is None:
             raise ModelSpecError(f"--model {spec}: dynfm.models.get is not available in this installation")
+        cls: Any = None
+        try:  # import the model's module (torch, ...) here, once: forked runs then share it
+            from dynfm.models.registry import builtin_class
+
+            cls = builtin_class(spec)
+        except (ImportError, AttributeError, KeyError):
+            pass
+        zs = getattr(cls, "zero_shot", None)
+        pre = getattr(cls, "pretraining_data", None) or BUILTIN_PRETRAINING.get(spec)
         return ModelSpec(
             spec=spec,
             name=spec,
             kind=BUILTIN_KINDS[spec],
             factory=lambda **kw: get(spec, **kw),
             builtin=True,
-            pretraining_data=BUILTIN_PRETRAINING.get(spec),
+            zero_shot_attr=zs if isinstance(zs, bool) else None,
+            pretraining_data=list(pre) if pre else None,
         )
     path_part, sep, cls_name = spec.rpartition(":")
     if not sep:
@@ -524,6 +534,7 @@ class DataCache:
         self.loader = loader
         self.progress = progress
         self._splits: dict[tuple, Any] = {}
+        self._manifests: dict[str, Any] = {}
 
     def _kw(self, d: DatasetEntry) -> dict[str, Any]:
         kw: dict[str, Any] = {"preset": d.preset} if d.preset else {}
@@ -537,6 +548,27 @@ class DataCache:
             self._splits[key] = self.loader(d.id, split, **self._kw(d))
         return self._splits[key]
 
+    def train_subset(self, d: DatasetEntry, fraction: float, repeat: int) -> Any:
+        """Training subset ``(fraction, repeat)`` of the manifest.
+
+        With the real data layer this is what ``load_dataset(spec, "train", fraction=, repeat=)``
+        returns — the pool's rows with the manifest's ids for ``(fraction, repeat)`` — but the pool
+        and the manifest are read once per dataset instead of once per run (resolving a recorded
+        dataset's definition alone can take a second). A test checks the two agree.
+        """
+        if self.loader is not _load:
+            return self.loader(d.id, "train", fraction=fraction, repeat=repeat, **self._kw(d))
+        try:
+            from dynfm.data.api import open_manifest
+        except ImportError:
+            return self.loader(d.id, "train", fraction=fraction, repeat=repeat, **self._kw(d))
+        if d.key not in self._manifests:
+            self._manifests[d.key] = open_manifest(d.id, preset=d.preset, progress=self.progress)
+        ids = self._manifests[d.key].fraction_ids(fraction, repeat)
+        ts = self.split(d, "train").select_ids(ids)
+        ts.meta.update(fraction=float(fraction), repeat=int(repeat))
+        return ts
+
     def run_data(self, protocol: Protocol, cell: Cell, *, zero_shot: bool) -> RunData:
         d = cell.dataset
         test = self.split(d, "test")
@@ -547,7 +579,7 @@ class DataCache:
             val_fit = test.subset([])
             val_fit.meta["split"] = "val"
         else:
-            train = self.loader(d.id, "train", fraction=cell.fraction, repeat=cell.repeat, **self._kw(d))
+            train = self.train_subset(d, cell.fraction, cell.repeat)
             val_fit = self.split(d, "val")
         x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
         n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
@@ -1088,10 +1120,11 @@ def run_benchmark(
         counts = dict.fromkeys(STATUSES, 0)
         cache = DataCache(loader or _load, progress=progress)
         # load (and build where missing) every test and validation split before the bar starts
-        for c in pending:
+        for c in pending:  # a missing fraction or repeat in a manifest is an error now, not mid-matrix
             cache.split(c.dataset, "test")
             if c.fraction > 0:
                 cache.split(c.dataset, "val")
+                cache.train_subset(c.dataset, c.fraction, c.repeat)
 
         bar = None
         if progress and pending:

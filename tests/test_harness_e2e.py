@@ -1,0 +1,79 @@
+"""End to end on the real data layer and built-in models: bench run → validate → build, via `dynfm`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from dynfm.cli import main
+from dynfm.harness.protocol import load_protocol
+from dynfm.harness.runner import DataCache
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def tiny_protocol(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The smoke protocol cut to one simulated dataset, so the test takes seconds."""
+    raw = yaml.safe_load((REPO / "benchmark" / "smoke.yaml").read_text())
+    raw["name"] = "tiny"
+    raw["datasets"] = [{"id": "cartpole-fixed-zero@v1", "preset": "small", "max_test_windows": 50}]
+    bench = tmp_path / "benchmark"
+    bench.mkdir()
+    (bench / "tiny.yaml").write_text(yaml.safe_dump(raw))
+    monkeypatch.setenv("DYNFM_BENCHMARK", str(bench))
+    return bench / "tiny.yaml"
+
+
+def test_cached_subsets_equal_load_dataset(tiny_protocol: Path) -> None:
+    import dynfm
+
+    proto = load_protocol(tiny_protocol)
+    d = proto.datasets[0]
+    cache = DataCache(progress=False)
+    for f in (0.1, 1.0):
+        for r in (0, 1):
+            mine = cache.train_subset(d, f, r)
+            ref = dynfm.load_dataset(d.id, "train", fraction=f, repeat=r, preset=d.preset, progress=False)
+            assert np.array_equal(mine.ids, ref.ids) and np.array_equal(mine.x, ref.x)
+            assert mine.meta["fraction"] == f and mine.meta["repeat"] == r
+
+
+def test_bench_run_validate_build(tiny_protocol: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    results = tmp_path / "results"
+    for model in ("lr", "persistence", "oracle"):
+        rc = main(["bench", "run", "--model", model, "--protocol", "tiny", "--results-dir", str(results),
+                   "--no-progress"])
+        assert rc == 0, capsys.readouterr()
+    lr = [json.loads(x) for x in (results / "lr" / "results.jsonl").read_text().splitlines()]
+    assert len(lr) == 4 and all(r["status"] == "ok" and r["n_test"] == 50 for r in lr)
+    assert all(r["dataset"] == "cartpole-fixed-zero@v1" and r["preset"] == "small" for r in lr)
+    (oracle,) = [json.loads(x) for x in (results / "oracle" / "results.jsonl").read_text().splitlines()]
+    (pers,) = [json.loads(x) for x in (results / "persistence" / "results.jsonl").read_text().splitlines()]
+    assert oracle["fraction"] == 0.0 and oracle["mse"] < 1e-3 * pers["mse"]  # the true simulator
+    # rerun: nothing to do
+    assert main(["bench", "run", "--model", "lr", "--protocol", "tiny", "--results-dir", str(results),
+                 "--no-progress"]) == 0
+    assert "4 already done, nothing new" in capsys.readouterr().out
+    assert main(["leaderboard", "validate", str(results)]) == 0
+    assert capsys.readouterr().out.count(": valid (") == 3
+    out = tmp_path / "board"
+    assert main(["leaderboard", "build", "--results-dir", str(results), "--out", str(out), "--strict"]) == 0
+    readme = (out / "README.md").read_text()
+    assert "### cartpole-fixed-zero@v1+small" in readme and "| lr | from-scratch |" in readme
+    assert main(["plot", "mse-range", "--dataset", "cartpole-fixed-zero", "--results", str(results),
+                 "--out", str(tmp_path / "f.png")]) == 0
+
+
+def test_cli_errors_name_the_problem(tiny_protocol: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    rc = main(["bench", "run", "--model", str(REPO / "tests" / "test_harness_toys.py"), "--protocol", "tiny",
+               "--results-dir", str(tmp_path)])
+    assert rc == 2 and "a file needs the class to use" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nc: 32\n")
+    rc = main(["bench", "run", "--model", "lr", "--protocol", str(bad), "--results-dir", str(tmp_path)])
+    assert rc == 2 and "bad.yaml: field 'm': is required" in capsys.readouterr().err
