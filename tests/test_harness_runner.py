@@ -254,3 +254,12 @@ def test_module_spec(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(Path(TOYS).parent))
     spec = resolve_model("test_harness_toys:Good")
     assert spec.name == "good" and spec.kind == "from-scratch"
+
+
+def test_resume_on_a_rebuilt_dataset_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import test_harness_toys
+
+    run(tmp_path, "Good", datasets=["toy-a@v1"])
+    monkeypatch.setitem(test_harness_toys.VERSIONS, "toy-a@v1", "a1-rebuilt")
+    with pytest.raises(ValueError, match="manifest sha256 .* but the current manifest has sha256"):
+        run(tmp_path, "Good")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import textwrap
 import time
 from pathlib import Path
 
@@ -215,23 +214,12 @@ class NoPredict:
 
 
 def write_user_model(folder: Path) -> Path:
-    """The dozen-line model of docs/submitting.md, as a user would write it: numpy only."""
+    """The dozen-line model of docs/submitting.md, taken from the page itself so the docs cannot rot."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "submitting.md").read_text()
+    code = doc.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "class LastValue" in code and len(code.strip().splitlines()) <= 14
     path = Path(folder) / "my_model.py"
-    path.write_text(
-        textwrap.dedent('''
-        import numpy as np
-
-        class LastValue:
-            """Predicts that the state stays where the context ended."""
-            name = "last-value"
-
-            def fit(self, train, val, *, seed):
-                pass  # nothing to learn
-
-            def predict(self, x_ctx, u_ctx, u_future):
-                return np.repeat(x_ctx[:, -1:, :], u_future.shape[1], axis=1)
-    ''')
-    )
+    path.write_text(code)
     return path
 
 

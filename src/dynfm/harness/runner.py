@@ -1125,6 +1125,19 @@ def run_benchmark(
             if c.fraction > 0:
                 cache.split(c.dataset, "val")
                 cache.train_subset(c.dataset, c.fraction, c.repeat)
+        # records of this protocol computed on another build of a dataset must not be mixed in
+        entries = {(d.id, d.preset): d for d in protocol.datasets}
+        for i, r in enumerate(records, 1):
+            d = entries.get((r.get("dataset"), r.get("preset")))
+            if r.get("protocol") != protocol.name or d is None or not r.get("dataset_sha256"):
+                continue
+            current = manifest_sha256(cache.split(d, "test"), d)
+            if current and r["dataset_sha256"] != current:
+                raise ValueError(
+                    f"{rf.path}: line {i} was computed on {d.key} with manifest sha256 {r['dataset_sha256']}, "
+                    f"but the current manifest has sha256 {current}; scores on different builds are not "
+                    "comparable: move the old results away or use another --results-dir"
+                )
 
         bar = None
         if progress and pending:
