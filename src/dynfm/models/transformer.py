@@ -142,7 +142,7 @@ class Block(nn.Module):
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         h = h + self.attn(self.ln1(h))
-        return h + self.fc_out(F.gelu(self.fc(self.ln2(h)), approximate="tanh"))
+        return h + self.fc_out(F.silu(self.fc(self.ln2(h))))
 
 
 def sinusoidal_positions(n: int, d: int) -> torch.Tensor:
@@ -203,7 +203,7 @@ class Window:
     """One batch of windows as token features, with what is needed to undo the normalization."""
 
     feats: torch.Tensor  # [B, T, d_in]
-    x_norm: torch.Tensor  # [B, T, max_dx] all states normalized with the context stats (targets)
+    x_norm: torch.Tensor  # [B, T, max_dx] all states in context-normalized units: the targets
     dim_valid: torch.Tensor  # [B, max_dx] 1 where the state dimension exists
     mean: torch.Tensor  # [B, max_dx] context mean per dimension
     std: torch.Tensor  # [B, max_dx] context std per dimension (floored)
@@ -217,6 +217,7 @@ def build_features(
     *,
     d_x: torch.Tensor | None = None,
     state_mask: torch.Tensor | None = None,
+    input_noise: torch.Tensor | None = None,
 ) -> Window:
     """Raw window ``x [B, T, d_x]`` (horizon states may be anything), ``u [B, T, d_u]`` -> tokens.
 
@@ -224,7 +225,9 @@ def build_features(
     replaced by placeholders *before* anything else touches them, and the normalization statistics
     are taken over ``t < c`` only, so the output provably cannot depend on horizon states.
     ``d_x [B]`` gives each row's true state dimension when rows are zero-padded (mixed corpora);
-    ``state_mask [B, T]`` (True = hide) is the training-time random masking of context states.
+    ``state_mask [B, T]`` (True = hide) is the training-time random masking of context states;
+    ``input_noise [B, T, <= max_dx]`` (normalized units) is fine-tuning's Gaussian state noise, added
+    to the observed input states only (targets stay clean).
     Actions are all given (context and future), so they are normalized with their own window stats.
     """
     b, t, dx = x.shape
@@ -245,13 +248,21 @@ def build_features(
 
     xp = torch.zeros(b, t, cfg.max_dx, device=dev)
     xp[..., :dx] = x
-    xp = torch.where(in_ctx[..., None], xp, torch.zeros((), device=dev))  # horizon -> placeholder 0
     w = in_ctx.float()[..., None]
+    xc = torch.where(in_ctx[..., None], xp, torch.zeros((), device=dev))  # horizon never enters stats
     n = w.sum(1).clamp_min(1.0)
-    mean = (xp * w).sum(1) / n
-    var = (((xp - mean[:, None]) * w) ** 2).sum(1) / n
+    mean = xc.sum(1) / n
+    var = (((xc - mean[:, None]) * w) ** 2).sum(1) / n
     std = var.sqrt().clamp_min(cfg.norm_eps)
+    # Targets (all steps, horizon included) in the context's units; only the loss reads the horizon.
     x_norm = (xp - mean[:, None]) / std[:, None] * dim_valid[:, None]
+    x_in = x_norm
+    if input_noise is not None:
+        noise = torch.zeros_like(x_norm)
+        noise[..., : input_noise.shape[-1]] = input_noise
+        x_in = x_norm + noise * dim_valid[:, None]
+    # torch.where (not a product) so that even NaN placeholders cannot reach the network.
+    x_in = torch.where(observed[..., None], x_in, torch.zeros((), device=dev))
     obs = observed.float()[..., None]
 
     up = torch.zeros(b, t, cfg.max_du, device=dev)
@@ -262,7 +273,7 @@ def build_features(
     u_valid[..., :du] = 1.0
     un = (up - u_mean) / u_std * u_valid
 
-    feats = torch.cat([x_norm * obs, obs, dim_valid[:, None].expand(b, t, -1), un, u_valid], dim=-1)
+    feats = torch.cat([x_in, obs, dim_valid[:, None].expand(b, t, -1), un, u_valid], dim=-1)
     return Window(feats=feats, x_norm=x_norm, dim_valid=dim_valid, mean=mean, std=std)
 
 
@@ -276,9 +287,7 @@ def horizon_from_output(out: torch.Tensor, c: int, m: int) -> torch.Tensor:
 
 
 @torch.no_grad()
-def forecast(
-    model: DynTransformer, x_ctx: torch.Tensor, u_ctx: torch.Tensor, u_future: torch.Tensor
-) -> torch.Tensor:
+def forecast(model: DynTransformer, x_ctx: torch.Tensor, u_ctx: torch.Tensor, u_future: torch.Tensor) -> torch.Tensor:
     """Context ``x [B, c, d_x]``, ``u [B, c, d_u]`` and future actions ``[B, m, d_u]`` -> ``[B, m, d_x]``."""
     b, c, dx = x_ctx.shape
     m = u_future.shape[1]

@@ -1,0 +1,172 @@
+"""``fnn``: the paper's feed-forward baseline, 128-64-32 ReLU on windows of (x, u) pairs.
+
+Same windows and iterative rollout as ``lr`` (see :mod:`dynfm.models.linear`). Inputs are
+standardized with the training set's per-dimension statistics; the network predicts the
+standardized *increment* ``x[k+w] - x[k+w-1]`` (a reparameterization of "window -> next state"
+that keeps the targets O(1) and makes "stay put" the easy default). Adam, mini-batches drawn
+from all windows of the training set, early stopping on the validation one-step loss with the
+best weights restored. Windows are gathered by index per batch, so the design matrix of a large
+training set is never materialized.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from dynfm.data.trajectory import TrajectorySet
+from dynfm.models.base import check_predict_inputs
+from dynfm.models.linear import rollout
+
+
+class _Windows:
+    """Index space of all (trajectory, start) windows of a set, gathered on demand."""
+
+    def __init__(
+        self, ts: TrajectorySet, w: int, mu: torch.Tensor, sd: torch.Tensor, dmu: torch.Tensor, dsd: torch.Tensor
+    ) -> None:
+        self.x = torch.from_numpy(ts.x)
+        self.u = torch.from_numpy(ts.u)
+        self.w = w
+        self.per = ts.L - w
+        self.n = len(ts) * self.per
+        self.mu, self.sd, self.dmu, self.dsd = mu, sd, dmu, dsd
+
+    def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        traj = idx // self.per
+        start = idx % self.per
+        steps = start[:, None] + torch.arange(self.w)[None, :]
+        z = torch.cat([self.x[traj[:, None], steps], self.u[traj[:, None], steps]], dim=-1)
+        feats = ((z - self.mu) / self.sd).reshape(len(idx), -1)
+        nxt = self.x[traj, start + self.w]
+        last = self.x[traj, start + self.w - 1]
+        return feats, (nxt - last - self.dmu) / self.dsd
+
+
+class FNN:
+    """``fnn``: MLP with hidden layers ``hidden`` (ReLU) on windows of ``window`` (x, u) pairs."""
+
+    name = "fnn"
+    kind = "from-scratch"
+
+    def __init__(
+        self,
+        window: int = 32,
+        hidden: Sequence[int] = (128, 64, 32),
+        lr: float = 1e-3,
+        batch_size: int = 256,
+        max_epochs: int = 100,
+        patience: int = 10,
+        steps_per_epoch: int | None = 500,
+        weight_decay: float = 0.0,
+        max_seconds: float | None = None,
+        seed: int = 0,
+    ) -> None:
+        if int(window) < 1 or not hidden or any(int(h) < 1 for h in hidden):
+            raise ValueError(f"fnn: window must be >= 1 and hidden a list of positive widths, got {window}, {hidden}")
+        self.window = int(window)
+        self.hidden = tuple(int(h) for h in hidden)
+        self.lr = float(lr)
+        self.batch_size = int(batch_size)
+        self.max_epochs = int(max_epochs)
+        self.patience = int(patience)
+        self.steps_per_epoch = steps_per_epoch
+        self.weight_decay = float(weight_decay)
+        self.max_seconds = max_seconds
+        self.seed = seed
+        self.net: nn.Sequential | None = None
+        self.n_params = 0
+        self.history: list[dict[str, float]] = []
+
+    def _build(self, d_in: int, d_out: int) -> nn.Sequential:
+        layers: list[nn.Module] = []
+        prev = d_in
+        for h in self.hidden:
+            layers += [nn.Linear(prev, h), nn.ReLU()]
+            prev = h
+        layers.append(nn.Linear(prev, d_out))
+        return nn.Sequential(*layers)
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet | None, *, seed: int) -> None:
+        if len(train) == 0:
+            raise ValueError("fnn: the training set is empty; fnn has no zero-shot mode")
+        t0 = time.perf_counter()
+        torch.manual_seed(seed)
+        gen = torch.Generator().manual_seed(seed)
+        w = max(1, min(self.window, train.L - 1))
+        z = np.concatenate([train.x, train.u], axis=-1).reshape(-1, train.d_x + train.d_u).astype(np.float64)
+        mu = torch.tensor(z.mean(0), dtype=torch.float32)
+        sd = torch.tensor(np.maximum(z.std(0), 1e-6), dtype=torch.float32)
+        d = np.diff(train.x, axis=1).reshape(-1, train.d_x).astype(np.float64)
+        dmu = torch.tensor(d.mean(0), dtype=torch.float32)
+        dsd = torch.tensor(np.maximum(d.std(0), 1e-6), dtype=torch.float32)
+        tr = _Windows(train, w, mu, sd, dmu, dsd)
+        va = _Windows(val, w, mu, sd, dmu, dsd) if val is not None and len(val) and val.L > w else None
+        net = self._build(w * (train.d_x + train.d_u), train.d_x)
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        per_epoch = math.ceil(tr.n / self.batch_size)
+        if self.steps_per_epoch:
+            per_epoch = min(per_epoch, int(self.steps_per_epoch))
+        val_idx = None
+        if va is not None:
+            val_idx = torch.randperm(va.n, generator=gen)[: min(va.n, 20_000)]
+        best, best_state, bad = math.inf, None, 0
+        self.history = []
+        for epoch in range(self.max_epochs):
+            net.train()
+            perm = torch.randint(0, tr.n, (per_epoch * self.batch_size,), generator=gen)
+            total = 0.0
+            for i in range(per_epoch):
+                feats, tgt = tr.batch(perm[i * self.batch_size : (i + 1) * self.batch_size])
+                loss = ((net(feats) - tgt) ** 2).mean()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += float(loss.detach())
+            rec = {"epoch": epoch + 1, "train_loss": total / per_epoch}
+            if val_idx is not None:
+                net.eval()
+                with torch.no_grad():
+                    vl = 0.0
+                    for s in range(0, len(val_idx), 4096):
+                        f, t = va.batch(val_idx[s : s + 4096])
+                        vl += float(((net(f) - t) ** 2).sum()) / t.shape[1]
+                    vl /= len(val_idx)
+                rec["val_loss"] = vl
+                if vl < best:
+                    best, bad = vl, 0
+                    best_state = {k: v.clone() for k, v in net.state_dict().items()}
+                else:
+                    bad += 1
+            self.history.append(rec)
+            if val_idx is not None and bad >= self.patience:
+                break
+            if self.max_seconds is not None and time.perf_counter() - t0 >= self.max_seconds:
+                break
+        if best_state is not None:
+            net.load_state_dict(best_state)
+        net.eval()
+        self.net, self.w = net, w
+        self._norm = (mu, sd, dmu, dsd)
+        self.d_x, self.d_u = train.d_x, train.d_u
+        self.n_params = sum(p.numel() for p in net.parameters())
+
+    def _step(self, xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
+        mu, sd, dmu, dsd = self._norm
+        z = torch.from_numpy(np.concatenate([xw, uw], axis=-1).astype(np.float32))
+        with torch.no_grad():
+            d = self.net(((z - mu) / sd).reshape(z.shape[0], -1)) * dsd + dmu
+        return xw[:, -1] + d.numpy()
+
+    def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
+        if self.net is None:
+            raise RuntimeError("fnn: predict before fit; call fit(train, val, seed=...) first")
+        x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future)
+        if x.shape[2] != self.d_x or u.shape[2] != self.d_u:
+            raise ValueError(f"fnn: fitted for d_x={self.d_x}, d_u={self.d_u}, got d_x={x.shape[2]}, d_u={u.shape[2]}")
+        return rollout(self._step, x, u, uf, self.w).astype(np.float32)

@@ -1,0 +1,264 @@
+"""The transformer predictors: ``fm-pre`` (pretrained, zero-shot), ``fm-ft`` (fine-tuned), ``st``.
+
+All three wrap :class:`~dynfm.models.transformer.DynTransformer` and predict the same way (one
+forward pass over ``{(x, u)_0..c-1, (0, u)_c..c+m-1}``); they differ in where the weights come from:
+
+* ``fm-pre`` loads the released checkpoint (``baselines/fm-pre/``); ``fit`` does nothing.
+* ``fm-ft`` loads the same checkpoint, then ``fit`` fine-tunes it on the task's training subset
+  (lower learning rate, few epochs, Gaussian state noise, early stopping on validation).
+* ``st`` is the paper's small transformer (``st-200k``) trained from scratch by ``fit``.
+
+A missing checkpoint is an error that says how to make one — never silently random weights.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dynfm.data.trajectory import TrajectorySet
+from dynfm.models.base import check_predict_inputs
+from dynfm.models.transformer import DynTransformer, TransformerConfig, forecast, preset
+
+FM_PRE_ENV = "DYNFM_FM_PRE"
+
+
+def default_fm_pre_dir() -> Path:
+    """Where ``fm-pre`` looks for its weights: ``$DYNFM_FM_PRE``, else the checkout's ``baselines/fm-pre``."""
+    env = os.environ.get(FM_PRE_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3] / "baselines" / "fm-pre"
+
+
+def _train_config_fields() -> set[str]:
+    from dynfm.training.trainer import TrainConfig
+
+    return {f.name for f in fields(TrainConfig)}
+
+
+class TransformerPredictor:
+    """Shared predict path of the three transformer predictors."""
+
+    name = "transformer"
+    kind = "from-scratch"
+    # fit() defaults (overridable by keyword); see baselines/<name>/config.yaml
+    train_defaults: dict[str, Any] = {}
+
+    def __init__(
+        self,
+        model: DynTransformer,
+        *,
+        batch_size: int = 256,
+        device: str = "cpu",
+        precision: str = "fp32",
+        train_kwargs: dict[str, Any] | None = None,
+        out_dir: str | None = None,
+        verbose: bool = False,
+    ) -> None:
+        known = _train_config_fields()
+        unknown = sorted(set(train_kwargs or {}) - known)
+        if unknown:
+            raise ValueError(f"{self.name}: unknown training options {unknown}; known: {sorted(known)}")
+        if precision not in ("fp32", "bf16"):
+            raise ValueError(f"{self.name}: precision must be fp32 or bf16, got {precision!r}")
+        self.model = model.to(device).eval()
+        self.cfg: TransformerConfig = model.cfg
+        self.batch_size = int(batch_size)
+        self.device = torch.device(device)
+        self.precision = precision
+        self.train_kwargs = {**self.train_defaults, **(train_kwargs or {})}
+        self.out_dir = out_dir
+        self.verbose = verbose
+        self.n_params = model.n_params
+        self.last_fit: Any = None
+
+    # -------------------------------------------------------------- fit
+    def _train(self, train: TrajectorySet, val: TrajectorySet, seed: int) -> None:
+        from dynfm.training.trainer import TrainConfig
+        from dynfm.training.trainer import train as run_training
+
+        if len(train) == 0:
+            return
+        cfg = TrainConfig(**{**self.train_kwargs, "seed": int(seed)})
+        torch.manual_seed(seed)
+        self.last_fit = run_training(
+            self.model,
+            train,
+            val if val is not None and len(val) else None,
+            cfg,
+            out_dir=self.out_dir,
+            resume=False,
+            log=print if self.verbose else None,
+        )
+        self.model.eval()
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
+        self._train(train, val, seed)
+
+    # -------------------------------------------------------------- predict
+    def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
+        """One forward pass per batch of windows; any ``d_x <= max_dx``, ``d_u <= max_du``."""
+        x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future, max_dx=self.cfg.max_dx, max_du=self.cfg.max_du)
+        if x.shape[1] < 1:
+            raise ValueError(f"predict: the context must have at least one step, got c = {x.shape[1]}")
+        if uf.shape[1] < 1:
+            raise ValueError(f"predict: the horizon must have at least one step, got m = {uf.shape[1]}")
+        out = np.empty((x.shape[0], uf.shape[1], x.shape[2]), dtype=np.float32)
+        self.model.eval()
+        with (
+            torch.inference_mode(),
+            torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"),
+        ):
+            for s in range(0, x.shape[0], self.batch_size):
+                e = min(x.shape[0], s + self.batch_size)
+                pred = forecast(
+                    self.model,
+                    torch.from_numpy(x[s:e]).to(self.device),
+                    torch.from_numpy(u[s:e]).to(self.device),
+                    torch.from_numpy(uf[s:e]).to(self.device),
+                )
+                out[s:e] = pred.float().cpu().numpy()
+        if not np.all(np.isfinite(out)):
+            raise RuntimeError(f"{self.name}: the model produced NaN/inf predictions")
+        return out
+
+
+def load_pretrained(checkpoint: str | os.PathLike | None = None) -> tuple[DynTransformer, dict[str, Any]]:
+    """The released ``fm-pre`` model; a clear error if its folder or files are missing or bad."""
+    from dynfm.training import checkpoint as ckpt
+
+    folder = Path(checkpoint) if checkpoint is not None else default_fm_pre_dir()
+    if folder.is_file():  # a path to model.safetensors: its folder holds config.json
+        folder = folder.parent
+    if not (folder / ckpt.CONFIG_FILE).is_file() or not (folder / ckpt.MODEL_FILE).is_file():
+        raise FileNotFoundError(
+            f"fm-pre: no pretrained checkpoint in {folder} (expected {ckpt.MODEL_FILE} and {ckpt.CONFIG_FILE}). "
+            f"Create one with `dynfm train pretrain --out {folder}`, or point checkpoint= / ${FM_PRE_ENV} at "
+            "a folder that has them; fm-pre never runs with random weights."
+        )
+    meta = ckpt.read_config(folder)
+    cfg = TransformerConfig.from_dict(meta.get("model_config") or {})
+    model = DynTransformer(cfg)
+    ckpt.load_model_state(folder, model, expected_config=cfg.to_dict())
+    return model, meta
+
+
+class FMPretrained(TransformerPredictor):
+    """``fm-pre``: the pretrained foundation model, zero-shot (``fit`` does nothing)."""
+
+    name = "fm-pre"
+    kind = "zero-shot"
+    zero_shot = True
+    pretraining_data = ["rkhs-pretrain"]
+
+    def __init__(self, checkpoint: str | None = None, **kw: Any) -> None:
+        model, meta = load_pretrained(checkpoint)
+        self.checkpoint_info = meta.get("info", {})
+        super().__init__(model, **kw)
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
+        """Zero-shot: the pretrained weights are used as they are."""
+
+
+class FMFinetuned(TransformerPredictor):
+    """``fm-ft``: ``fm-pre`` fine-tuned on the task's training subset."""
+
+    name = "fm-ft"
+    kind = "fine-tuned"
+    pretraining_data = ["rkhs-pretrain"]
+    train_defaults = {
+        "lr": 1e-4,
+        "epochs": 10.0,
+        "steps": 3000,
+        "batch_size": 64,
+        "warmup_steps": 50,
+        "min_lr_ratio": 0.1,
+        "weight_decay": 0.01,
+        "state_noise": 0.05,
+        "val_every": 100,
+        "patience": 5,
+        "ckpt_every": 10**9,
+        "precision": "auto",
+    }
+
+    def __init__(
+        self,
+        checkpoint: str | None = None,
+        *,
+        batch_size: int = 256,
+        device: str = "cpu",
+        precision: str = "fp32",
+        out_dir: str | None = None,
+        verbose: bool = False,
+        **train_kwargs: Any,
+    ) -> None:
+        model, meta = load_pretrained(checkpoint)
+        self.checkpoint_info = meta.get("info", {})
+        super().__init__(
+            model,
+            batch_size=batch_size,
+            device=device,
+            precision=precision,
+            train_kwargs=train_kwargs,
+            out_dir=out_dir,
+            verbose=verbose,
+        )
+
+
+class SmallTransformer(TransformerPredictor):
+    """``st``: the paper's small transformer (``st-200k``), trained from scratch on the task."""
+
+    name = "st"
+    kind = "from-scratch"
+    train_defaults = {
+        "lr": 1e-3,
+        "epochs": 50.0,
+        "steps": 5000,
+        "batch_size": 64,
+        "warmup_steps": 100,
+        "min_lr_ratio": 0.1,
+        "weight_decay": 0.05,
+        "state_noise": 0.0,
+        "val_every": 100,
+        "patience": 5,
+        "ckpt_every": 10**9,
+        "precision": "auto",
+    }
+
+    def __init__(
+        self,
+        config: str = "st-200k",
+        *,
+        seed: int = 0,
+        batch_size: int = 256,
+        device: str = "cpu",
+        precision: str = "fp32",
+        out_dir: str | None = None,
+        verbose: bool = False,
+        model_overrides: dict[str, Any] | None = None,
+        **train_kwargs: Any,
+    ) -> None:
+        torch.manual_seed(seed)
+        self._config_name = config
+        self._overrides = dict(model_overrides or {})
+        super().__init__(
+            DynTransformer(preset(config, **self._overrides)),
+            batch_size=batch_size,
+            device=device,
+            precision=precision,
+            train_kwargs=train_kwargs,
+            out_dir=out_dir,
+            verbose=verbose,
+        )
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
+        """Fresh weights from ``seed`` (a repeat differs in init and data), then train."""
+        torch.manual_seed(seed)
+        self.model = DynTransformer(preset(self._config_name, **self._overrides)).to(self.device)
+        self._train(train, val, seed)

@@ -1,0 +1,131 @@
+"""``lr``: linear regression on a window of (x, u) pairs, rolled out iteratively (the paper's LR).
+
+The features of window ``k`` are ``x[k:k+w]``, ``u[k:k+w]`` (flattened) and a constant; the target
+is ``x[k+w]``. The weights are the closed-form least-squares solution (``np.linalg.lstsq``, which
+also copes with the all-zero action columns of an autonomous system), or, with ``ridge > 0``,
+the ridge solution ``(XᵀX + λI)⁻¹Xᵀy`` with an unpenalized intercept. For large training sets
+the Gram matrix is accumulated in float64 chunks instead of materializing X.
+
+The window is ``w = min(window, L - 1)`` at fit time. A benchmark context shorter than ``w``
+is left-padded by repeating its first step (the system "was resting there"), documented in
+baselines/lr/README.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from dynfm.data.trajectory import TrajectorySet
+from dynfm.models.base import check_predict_inputs
+
+
+def window_design(x: np.ndarray, u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """All windows of a set: features ``[N·(L-w), w·(d_x+d_u) + 1]`` and targets ``[N·(L-w), d_x]``."""
+    n, length, dx = x.shape
+    du = u.shape[2]
+    k = length - w
+    if k < 1:
+        raise ValueError(f"window {w} needs trajectories longer than {w} steps, got L = {length}")
+    xs = np.lib.stride_tricks.sliding_window_view(x[:, :-1], w, axis=1)  # [N, k, d_x, w]
+    us = np.lib.stride_tricks.sliding_window_view(u[:, :-1], w, axis=1)
+    feats = np.concatenate(
+        [
+            xs.transpose(0, 1, 3, 2).reshape(n * k, w * dx),
+            us.transpose(0, 1, 3, 2).reshape(n * k, w * du),
+            np.ones((n * k, 1), x.dtype),
+        ],
+        axis=1,
+    )
+    return feats, x[:, w:].reshape(n * k, dx)
+
+
+def pad_context(x: np.ndarray, u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left-pad a context shorter than ``w`` by repeating its first step."""
+    c = x.shape[1]
+    if c >= w:
+        return x, u
+    reps = w - c
+    return (np.concatenate([np.repeat(x[:, :1], reps, 1), x], 1), np.concatenate([np.repeat(u[:, :1], reps, 1), u], 1))
+
+
+def rollout(step_fn: Any, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray, w: int) -> np.ndarray:
+    """Iterative prediction: window ``[k, k+w)`` -> ``x[k+w]``, the prediction fed back in.
+
+    ``step_fn(x_win [B, w, d_x], u_win [B, w, d_u]) -> x_next [B, d_x]``. The window that predicts
+    the first future state ends with the last context action; later ones use the given future
+    actions, never a test state.
+    """
+    x, u = pad_context(x_ctx, u_ctx, w)
+    b, c, dx = x.shape
+    m = u_future.shape[1]
+    xs = np.concatenate([x[:, c - w :], np.zeros((b, m, dx), x.dtype)], axis=1)
+    us = np.concatenate([u[:, c - w :], u_future], axis=1)
+    for i in range(m):
+        xs[:, w + i] = step_fn(xs[:, i : i + w], us[:, i : i + w])
+    return xs[:, w:]
+
+
+class LinearRegression:
+    """``lr``: closed-form least squares (optional ridge) on windows of ``window`` (x, u) pairs."""
+
+    name = "lr"
+    kind = "from-scratch"
+
+    def __init__(self, window: int = 32, ridge: float = 0.0, max_design_elems: int = 20_000_000) -> None:
+        if int(window) < 1:
+            raise ValueError(f"lr: window must be >= 1, got {window}")
+        if ridge < 0:
+            raise ValueError(f"lr: ridge must be >= 0, got {ridge}")
+        self.window = int(window)
+        self.ridge = float(ridge)
+        self.max_design_elems = int(max_design_elems)
+        self.w: int | None = None
+        self.coef: np.ndarray | None = None  # [w·(d_x+d_u) + 1, d_x]
+        self.d_x: int | None = None
+        self.d_u: int | None = None
+        self.n_params = 0
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet | None = None, *, seed: int = 0) -> None:
+        if len(train) == 0:
+            raise ValueError("lr: the training set is empty; lr has no zero-shot mode")
+        w = max(1, min(self.window, train.L - 1))
+        n, length, dx = train.x.shape
+        p = w * (dx + train.d_u) + 1
+        rows_per_chunk = max(1, self.max_design_elems // (p * (length - w)))
+        if self.ridge == 0.0 and n <= rows_per_chunk:
+            feats, tgt = window_design(train.x.astype(np.float64), train.u.astype(np.float64), w)
+            coef = np.linalg.lstsq(feats, tgt, rcond=None)[0]
+        else:
+            gram = np.zeros((p, p))
+            rhs = np.zeros((p, dx))
+            for s in range(0, n, rows_per_chunk):
+                feats, tgt = window_design(
+                    train.x[s : s + rows_per_chunk].astype(np.float64),
+                    train.u[s : s + rows_per_chunk].astype(np.float64),
+                    w,
+                )
+                gram += feats.T @ feats
+                rhs += feats.T @ tgt
+            if self.ridge > 0:
+                reg = np.full(p, self.ridge)
+                reg[-1] = 0.0  # the intercept is not shrunk
+                gram = gram + np.diag(reg)
+            coef = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+        self.w, self.coef, self.d_x, self.d_u = w, coef, dx, train.d_u
+        self.n_params = int(coef.size)
+
+    def _step(self, xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
+        b = xw.shape[0]
+        feats = np.concatenate([xw.reshape(b, -1), uw.reshape(b, -1), np.ones((b, 1))], axis=1)
+        return feats @ self.coef
+
+    def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
+        if self.coef is None or self.w is None:
+            raise RuntimeError("lr: predict before fit; call fit(train, val, seed=...) first")
+        x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future)
+        if x.shape[2] != self.d_x or u.shape[2] != self.d_u:
+            raise ValueError(f"lr: fitted for d_x={self.d_x}, d_u={self.d_u}, got d_x={x.shape[2]}, d_u={u.shape[2]}")
+        pred = rollout(self._step, x.astype(np.float64), u.astype(np.float64), uf.astype(np.float64), self.w)
+        return pred.astype(np.float32)
