@@ -21,6 +21,7 @@ def tiny_protocol(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """The smoke protocol cut to one simulated dataset, so the test takes seconds."""
     raw = yaml.safe_load((REPO / "benchmark" / "smoke.yaml").read_text())
     raw["name"] = "tiny"
+    raw["repeats"] = 2
     raw["datasets"] = [{"id": "cartpole-fixed-zero@v1", "preset": "small", "max_test_windows": 50}]
     bench = tmp_path / "benchmark"
     bench.mkdir()
