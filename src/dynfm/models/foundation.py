@@ -56,7 +56,7 @@ class TransformerPredictor:
         *,
         batch_size: int = 256,
         device: str = "cpu",
-        precision: str = "fp32",
+        predict_precision: str = "fp32",
         train_kwargs: dict[str, Any] | None = None,
         out_dir: str | None = None,
         verbose: bool = False,
@@ -65,13 +65,13 @@ class TransformerPredictor:
         unknown = sorted(set(train_kwargs or {}) - known)
         if unknown:
             raise ValueError(f"{self.name}: unknown training options {unknown}; known: {sorted(known)}")
-        if precision not in ("fp32", "bf16"):
-            raise ValueError(f"{self.name}: precision must be fp32 or bf16, got {precision!r}")
+        if predict_precision not in ("fp32", "bf16"):
+            raise ValueError(f"{self.name}: predict_precision must be fp32 or bf16, got {predict_precision!r}")
         self.model = model.to(device).eval()
         self.cfg: TransformerConfig = model.cfg
         self.batch_size = int(batch_size)
         self.device = torch.device(device)
-        self.precision = precision
+        self.predict_precision = predict_precision  # inference; `precision` is the training option
         self.train_kwargs = {**self.train_defaults, **(train_kwargs or {})}
         self.out_dir = out_dir
         self.verbose = verbose
@@ -113,7 +113,7 @@ class TransformerPredictor:
         self.model.eval()
         with (
             torch.inference_mode(),
-            torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"),
+            torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.predict_precision == "bf16"),
         ):
             for s in range(0, x.shape[0], self.batch_size):
                 e = min(x.shape[0], s + self.batch_size)
@@ -193,7 +193,7 @@ class FMFinetuned(TransformerPredictor):
         *,
         batch_size: int = 256,
         device: str = "cpu",
-        precision: str = "fp32",
+        predict_precision: str = "fp32",
         out_dir: str | None = None,
         verbose: bool = False,
         **train_kwargs: Any,
@@ -204,7 +204,7 @@ class FMFinetuned(TransformerPredictor):
             model,
             batch_size=batch_size,
             device=device,
-            precision=precision,
+            predict_precision=predict_precision,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,
@@ -238,7 +238,7 @@ class SmallTransformer(TransformerPredictor):
         seed: int = 0,
         batch_size: int = 256,
         device: str = "cpu",
-        precision: str = "fp32",
+        predict_precision: str = "fp32",
         out_dir: str | None = None,
         verbose: bool = False,
         model_overrides: dict[str, Any] | None = None,
@@ -251,7 +251,7 @@ class SmallTransformer(TransformerPredictor):
             DynTransformer(preset(config, **self._overrides)),
             batch_size=batch_size,
             device=device,
-            precision=precision,
+            predict_precision=predict_precision,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,

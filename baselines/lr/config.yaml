@@ -1,0 +1,6 @@
+# How `lr` is built: dynfm.models.get("lr", **options). Read by dynfm.models.from_config.
+model: lr
+kind: from-scratch
+options:
+  window: 32        # (x, u) pairs per window; min(window, L - 1) at fit time
+  ridge: 0.0        # 0: np.linalg.lstsq (min-norm); > 0: ridge with an unpenalized intercept

@@ -1,0 +1,165 @@
+"""Model numbers of issue 4: parameter counts, batch-1 latency, training throughput.
+
+    .venv/bin/python benchmarks/bench_models.py [--compile] [--rounds 3]
+
+* parameter count of each transformer preset;
+* batch-1 prediction latency (c = 32, m = 32, one forward pass) on ONE CPU thread, p50 and p99,
+  for fm-3.4m and st-200k — eager fp32 and, with ``--compile``, torch.compile (inductor) with
+  bf16 autocast; target p50 <= 5 ms for fm-3.4m;
+* training throughput (tokens/s: batch 64 x 64 steps, forward + backward + AdamW) of fm-3.4m with
+  dynfm's training step versus a plain ``nn.TransformerEncoder`` of the same size (d_model 128,
+  20 pre-norm layers, 4 heads, MLP 384, causal mask, linear in/out), measured in the same run and
+  interleaved (A B A B …) so that load from other processes hits both alike; target >= 1.5x.
+
+Numbers are printed, not asserted: this is a shared 2-core machine and timings move with load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from dynfm.models.transformer import PRESETS, DynTransformer, forecast
+from dynfm.training.trainer import TrainConfig, training_loss
+
+
+def latency(model: nn.Module, n: int, fn=None) -> tuple[float, float]:
+    x, u, uf = torch.randn(1, 32, 4), torch.zeros(1, 32, 1), torch.zeros(1, 32, 1)
+    run = fn or (lambda: forecast(model, x, u, uf))
+    with torch.inference_mode():
+        for _ in range(max(10, n // 10)):
+            run()
+        ts = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            run()
+            ts.append(time.perf_counter() - t0)
+    return float(np.percentile(ts, 50) * 1e3), float(np.percentile(ts, 99) * 1e3)
+
+
+class PlainEncoder(nn.Module):
+    """What a user would write with stock PyTorch: same widths, depth and parameter budget."""
+
+    def __init__(self, d_in: int, d_out: int, d_model: int = 128, layers: int = 20, heads: int = 4, d_ff: int = 384):
+        super().__init__()
+        self.inp = nn.Linear(d_in, d_model)
+        layer = nn.TransformerEncoderLayer(d_model, heads, d_ff, dropout=0.0, batch_first=True, norm_first=True)
+        self.enc = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        self.out = nn.Linear(d_model, d_out)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        mask = nn.Transformer.generate_square_subsequent_mask(z.shape[1])
+        return self.out(self.enc(self.inp(z), mask=mask, is_causal=True))
+
+
+def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
+    torch.manual_seed(0)
+    b, t = 64, 64
+    cfg = PRESETS["fm-3.4m"]
+    ours = DynTransformer(cfg)
+    plain = PlainEncoder(cfg.d_in, cfg.patch * cfg.max_dx)
+    n_ours, n_plain = ours.n_params, sum(p.numel() for p in plain.parameters())
+    print(f"throughput models: fm-3.4m {n_ours:,} params, plain nn.TransformerEncoder {n_plain:,} params")
+    x = torch.randn(b, t, 4).cumsum(1) * 0.1
+    batch = {
+        "x": x,
+        "u": torch.zeros(b, t, 1),
+        "ctx": torch.randint(16, 49, (b,)),
+        "mask": torch.rand(b, t) < 0.1,
+        "d_x": torch.full((b,), 4),
+    }
+    tcfg = TrainConfig(precision="fp32")
+    feats = torch.randn(b, t, cfg.d_in)
+    target = torch.randn(b, t, cfg.patch * cfg.max_dx)
+
+    def make(model: nn.Module):
+        return torch.optim.AdamW(model.parameters(), lr=1e-4)
+
+    opt_ours, opt_plain = make(ours), make(plain)
+
+    def step_ours(bf16: bool) -> None:
+        loss = training_loss(ours, batch, tcfg, bf16)
+        opt_ours.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(ours.parameters(), 1.0)
+        opt_ours.step()
+
+    def step_plain() -> None:
+        loss = ((plain(feats) - target) ** 2).mean()
+        opt_plain.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(plain.parameters(), 1.0)
+        opt_plain.step()
+
+    variants = {"fm-3.4m fp32": lambda: step_ours(False), "plain encoder fp32": step_plain}
+    if bf16_too:
+        variants["fm-3.4m bf16 autocast"] = lambda: step_ours(True)
+    for fn in variants.values():  # warm-up
+        fn()
+    rates: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(rounds):
+        for name, fn in variants.items():
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            rates[name].append(b * t * steps / (time.perf_counter() - t0))
+    for name, r in rates.items():
+        print(f"train tokens/s  {name:24s} median {statistics.median(r):8.0f}  (rounds: {[round(v) for v in r]})")
+    base = statistics.median(rates["plain encoder fp32"])
+    for name in variants:
+        if name.startswith("fm-3.4m"):
+            print(
+                f"throughput ratio {name} / plain encoder fp32 = {statistics.median(rates[name]) / base:.2f}x "
+                "(target >= 1.5x)"
+            )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=300, help="latency samples per configuration")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved throughput rounds")
+    ap.add_argument("--steps", type=int, default=2, help="training steps per round and model")
+    ap.add_argument("--compile", action="store_true", help="also time torch.compile + bf16 autocast latency")
+    ap.add_argument("--no-bf16-train", action="store_true", help="skip the bf16-autocast training variant")
+    args = ap.parse_args()
+
+    print(f"torch {torch.__version__}, bf16 CPU support: {torch.cpu._is_avx512_bf16_supported()}")
+    for name, cfg in PRESETS.items():
+        n = DynTransformer(cfg).n_params
+        print(
+            f"params {name}: {n:,} ({cfg.n_layers} layers, d_model {cfg.d_model}, heads {cfg.n_heads}, d_ff {cfg.d_ff})"
+        )
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    for name in ("fm-3.4m", "st-200k"):
+        torch.manual_seed(0)
+        model = DynTransformer(PRESETS[name]).eval()
+        p50, p99 = latency(model, args.n)
+        print(f"latency {name} batch-1 c=32 m=32, 1 thread, eager fp32: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
+        if args.compile:
+            x, u, uf = torch.randn(1, 32, 4), torch.zeros(1, 32, 1), torch.zeros(1, 32, 1)
+            cmodel = torch.compile(model)
+            t0 = time.perf_counter()
+
+            def run(cmodel=cmodel, x=x, u=u, uf=uf, model=model):
+                with torch.autocast("cpu", dtype=torch.bfloat16):
+                    return forecast(cmodel, x, u, uf)
+
+            with torch.inference_mode():
+                run()
+            print(f"  (torch.compile took {time.perf_counter() - t0:.0f} s)")
+            p50, p99 = latency(model, args.n, fn=run)
+            print(f"latency {name} batch-1 c=32 m=32, 1 thread, compiled bf16: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
+    torch.set_num_threads(threads)
+    print(f"training throughput on {threads} threads, batch 64 x 64 steps:")
+    throughput(args.rounds, args.steps, not args.no_bf16_train)
+
+
+if __name__ == "__main__":
+    main()

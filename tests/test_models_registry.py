@@ -1,0 +1,152 @@
+"""All eight built-ins through `dynfm.models.get` and the Predictor interface; spec resolution; configs."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dynfm import models
+from dynfm.models.base import Predictor
+from dynfm.models.transformer import DynTransformer, TransformerConfig
+from dynfm.training import checkpoint as ckpt
+from dynfm.training.synthetic import damped_oscillators
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("fm-pre-tiny")
+    torch.manual_seed(0)
+    ckpt.save_model(folder, DynTransformer(TINY).state_dict(), TINY.to_dict(), info={"note": "test"})
+    return folder
+
+
+@pytest.fixture(scope="module")
+def small():
+    ts = damped_oscillators(24, 48, d_x=2, driven=True, seed=0)
+    ts.meta["has_simulator"] = False
+    return (
+        ts,
+        damped_oscillators(6, 48, d_x=2, driven=True, seed=1),
+        damped_oscillators(5, 48, d_x=2, driven=True, seed=2),
+    )
+
+
+FAST = {
+    "lr": {},
+    "fnn": {"max_epochs": 2, "steps_per_epoch": 5},
+    "st": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "fm-pre": {},
+    "fm-ft": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "persistence": {},
+    "parrot": {},
+    "oracle": {},
+}
+
+
+@pytest.mark.parametrize("name", list(models.BUILTINS))
+def test_every_builtin_runs_through_the_predictor_interface(name: str, small, tiny_ckpt: Path) -> None:
+    train, val, test = small
+    kw = dict(FAST[name])
+    if name in ("fm-pre", "fm-ft"):
+        kw["checkpoint"] = str(tiny_ckpt)
+    model = models.get(name, **kw)
+    assert isinstance(model, Predictor) and model.name == name
+    assert isinstance(model.n_params, int)
+    model.fit(train, val, seed=0)
+    xc, uc, uf, xf = test.windows(24, 24)
+    if getattr(model, "needs_params", False):
+        with pytest.raises(KeyError, match="no simulator"):  # damped oscillators have no registered simulator
+            model.predict(xc, uc, uf, params=[json.dumps({"kind": "none"})] * len(xc))
+        assert not model.applies_to(train.meta)
+        return
+    pred = model.predict(xc, uc, uf)
+    assert pred.shape == xf.shape and pred.dtype == np.float32 and np.isfinite(pred).all()
+    if name in ("lr", "fnn", "st", "fm-pre", "fm-ft"):
+        assert model.n_params > 0
+
+
+def test_fm_ft_changes_the_pretrained_weights_and_fm_pre_does_not(small, tiny_ckpt: Path) -> None:
+    train, val, _ = small
+    pre = models.get("fm-pre", checkpoint=str(tiny_ckpt))
+    before = {k: v.clone() for k, v in pre.model.state_dict().items()}
+    pre.fit(train, val, seed=0)
+    assert all(torch.equal(before[k], v) for k, v in pre.model.state_dict().items())
+    ft = models.get("fm-ft", checkpoint=str(tiny_ckpt), steps=3, batch_size=8, precision="fp32", restore_best=False)
+    ft.fit(train, val, seed=0)
+    assert any(not torch.equal(before[k], v) for k, v in ft.model.state_dict().items())
+
+
+def test_unknown_names_and_options_are_clear_errors() -> None:
+    with pytest.raises(KeyError, match="built-in models: lr, fnn"):
+        models.get("gpt")
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['windw'\]"):
+        models.get("lr", windw=3)
+    with pytest.raises(ValueError, match="unknown training options"):
+        models.get("st", stepz=3)
+
+
+def test_resolve_spec_file_module_and_entry_point(tmp_path: Path, monkeypatch) -> None:
+    f = tmp_path / "mymodel.py"
+    f.write_text(
+        textwrap.dedent(
+            """
+            import numpy as np
+
+            class Zero:
+                name = "zero"
+                n_params = 0
+
+                def __init__(self, scale=1.0):
+                    self.scale = scale
+
+                def fit(self, train, val, *, seed):
+                    pass
+
+                def predict(self, x_ctx, u_ctx, u_future):
+                    return np.zeros((x_ctx.shape[0], u_future.shape[1], x_ctx.shape[2]), np.float32)
+            """
+        )
+    )
+    m = models.resolve_spec(f"{f}:Zero", scale=2.0)
+    assert m.name == "zero" and m.scale == 2.0
+    assert models.resolve_spec("dynfm.models.reference:Persistence").name == "persistence"
+    assert models.resolve_spec("lr").name == "lr"
+    with pytest.raises(FileNotFoundError):
+        models.resolve_spec(f"{tmp_path}/missing.py:Zero")
+    with pytest.raises(ValueError, match="has no attribute 'Nope'"):
+        models.resolve_spec(f"{f}:Nope")
+
+    class EP:
+        name = "my-ep"
+
+        @staticmethod
+        def load():
+            from dynfm.models.reference import Parrot
+
+            return Parrot
+
+    import importlib.metadata
+
+    monkeypatch.setattr(
+        importlib.metadata, "entry_points", lambda group=None: [EP()] if group == "dynfm.models" else []
+    )
+    assert models.resolve_spec("my-ep", motif=2).motif == 2
+    with pytest.raises(KeyError, match="not a built-in model"):
+        models.resolve_spec("nothing-here")
+
+
+@pytest.mark.parametrize("name", list(models.BUILTINS))
+def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypatch) -> None:
+    folder = REPO / "baselines" / name
+    assert (folder / "README.md").is_file(), f"baselines/{name} needs a model card"
+    monkeypatch.setenv("DYNFM_FM_PRE", str(tiny_ckpt))
+    model = models.from_config(folder / "config.yaml")
+    assert model.name == name
