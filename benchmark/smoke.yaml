@@ -20,6 +20,6 @@ datasets:
   - {id: cartpole-ip02-hw@v1, preset: small, fractions: [], max_test_windows: 64}   # test-only rig: zero-shot only
 budgets:                    # constructor options per built-in model (see baselines/<name>/)
   fnn: {max_epochs: 2, steps_per_epoch: 10, max_seconds: 1}
-  st: {steps: 5, max_seconds: 1, val_every: 5}
-  fm-ft: {steps: 5, max_seconds: 1, val_every: 5}
+  st: {steps: 3, max_seconds: 1, val_every: 3, val_max_rows: 64}
+  fm-ft: {steps: 1, max_seconds: 1, val_every: 1, val_max_rows: 32}   # 3.4 M parameters: one step on CPU
   "*": {}
