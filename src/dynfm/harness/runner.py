@@ -28,6 +28,7 @@ How a run is executed, and why:
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import importlib
 import importlib.metadata
@@ -840,10 +841,12 @@ def run_local(
                 cell = queue.pop(0)
                 on_start(cell)
                 data = cache.run_data(protocol, cell, zero_shot=zero_shot)
+                # the child gets the shape of the truth, never its values (a zero-stride NaN view)
+                blind = dataclasses.replace(data, x_future=np.broadcast_to(np.float32(np.nan), data.x_future.shape))
                 parent_conn, child_conn = ctx.Pipe(duplex=False)
                 proc = ctx.Process(
                     target=_child_entry,
-                    args=(child_conn, model.spec, pass_spec, budget, data, cell.seed, protocol.batch_size, threads),
+                    args=(child_conn, model.spec, pass_spec, budget, blind, cell.seed, protocol.batch_size, threads),
                     daemon=False,  # a model may start its own worker processes
                 )
                 proc.start()
