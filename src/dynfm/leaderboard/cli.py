@@ -123,7 +123,7 @@ def build_leaderboard(
         if p_obj:
             md += [
                 f"c = {p_obj.c}, m = {p_obj.m}, fractions {', '.join(tables.pct(f) for f in p_obj.fractions)} "
-                f"(+ 0 % zero-shot), {p_obj.repeats} repeats; protocol sha256 `{p_obj.sha256[:16]}…`.",
+                f"(+ 0 % zero-shot), {p_obj.repeats} repeat(s); protocol sha256 `{p_obj.sha256[:16]}…`.",
                 "",
             ]
         rows = [s for s in standings if s.protocol == proto]
