@@ -151,7 +151,10 @@ def test_a_second_runner_on_the_same_folder_refuses(tmp_path: Path) -> None:
         holder.kill()
         holder.wait()
     with FolderLock(folder):  # released when its holder died
-        pass
+        assert (folder / ".lock").read_text().strip() == str(__import__("os").getpid())
+        with pytest.raises(RunnerLocked, match="held by process"):  # also within one process
+            FolderLock(folder).__enter__()
+    assert not (folder / ".lock").exists()  # removed on release: nothing left in the checkout
 
 
 @pytest.mark.parametrize(

@@ -402,27 +402,73 @@ def run_key(rec: dict[str, Any]) -> tuple:
 
 
 class FolderLock:
-    """An exclusive, non-blocking lock on a results folder (``flock`` via `filelock`)."""
+    """An exclusive, non-blocking lock on a results folder.
+
+    POSIX: ``flock`` on ``<folder>/.lock`` (released by the kernel if the process dies), holding
+    the owner's pid; the file is removed on release so that it never lingers in a checkout. After
+    locking, the path is checked to still name the locked file — a runner that opened the file
+    just before its previous owner removed it would otherwise hold a lock on a ghost. Elsewhere:
+    `filelock`.
+    """
 
     def __init__(self, folder: Path) -> None:
-        import filelock
+        self.path = Path(folder) / LOCK_FILE
+        self._fd: int | None = None
+        self._fallback: Any = None
 
-        self.path = folder / LOCK_FILE
-        self._lock = filelock.FileLock(str(self.path), timeout=0)
-        self._timeout = filelock.Timeout
+    def _refuse(self) -> RunnerLocked:
+        owner = ""
+        try:
+            pid = self.path.read_text().strip()
+            owner = f" by process {pid}" if pid else ""
+        except OSError:
+            pass
+        return RunnerLocked(
+            f"{self.path.parent}: another `dynfm bench run` is writing this results folder "
+            f"(lock {self.path} is held{owner}); wait for it to finish or use another --results-dir"
+        )
 
     def __enter__(self) -> FolderLock:
         try:
-            self._lock.acquire()
-        except self._timeout:
-            raise RunnerLocked(
-                f"{self.path.parent}: another `dynfm bench run` is writing this results folder "
-                f"(lock {self.path} is held); wait for it to finish or use another --results-dir"
-            ) from None
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            import filelock
+
+            self._fallback = filelock.FileLock(str(self.path), timeout=0)
+            try:
+                self._fallback.acquire()
+            except filelock.Timeout:
+                raise self._refuse() from None
+            return self
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise self._refuse() from None
+        try:
+            same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:
+            os.close(fd)
+            raise self._refuse()
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._lock.release()
+        if self._fallback is not None:  # pragma: no cover - Windows
+            self._fallback.release()
+            return
+        if self._fd is not None:
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+            os.close(self._fd)  # closing the last descriptor releases the flock
+            self._fd = None
 
 
 # ====================================================================== host and data
