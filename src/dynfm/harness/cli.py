@@ -55,6 +55,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             address=args.address,
             progress=not args.no_progress,
             device=args.device,
+            ray_num_cpus=args.workers if args.engine == "ray" and args.workers > 1 else None,
             retry_failed=args.retry_failed,
             submission_overrides=overrides,
         )
@@ -86,7 +87,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--protocol", default="smoke", help="smoke | quick | paper | path/to/protocol.yaml (default smoke)")
     p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
     p.add_argument("--engine", choices=("local", "ray"), default="local")
-    p.add_argument("--workers", type=int, default=1, help="local engine: runs in parallel (processes)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="runs in parallel: processes (local), CPUs of the local Ray instance (ray)",
+    )
     p.add_argument("--address", default=None, help="ray engine: cluster address (default: a local Ray instance)")
     p.add_argument("--results-dir", default="leaderboard/results", help="where <name>/results.jsonl goes")
     p.add_argument("--name", help="submission name (default: the model's name)")
