@@ -195,3 +195,19 @@ def test_oracle_on_the_rkhs_corpus_layout() -> None:
     )
     assert np.allclose(out[0, :, :d], x[0, 12:, :d], atol=1e-5)
     assert np.all(out[0, :, d:] == 0)
+
+
+def test_oracle_says_when_rkhs_arrays_are_missing() -> None:
+    pytest.importorskip("dynfm.systems.rkhs")
+    params = {
+        "kind": "rkhs",
+        "kernel": "rbf",
+        "lengthscale": 1.0,
+        "sigma2": 1.0,
+        "n_support": 2,
+        "d_in": 1,
+        "dt": 0.05,
+        "norm": [1.0],
+    }
+    with pytest.raises(ValueError, match="pass the dataset's per-row columns as extra"):
+        Oracle().predict(np.zeros((1, 4, 1)), np.zeros((1, 4, 1)), np.zeros((1, 2, 1)), params=[json.dumps(params)])

@@ -42,9 +42,10 @@ class Persistence:
 class Parrot:
     """``parrot``: context parroting with a motif of ``motif`` steps (states standardized per window).
 
-    The candidate motifs are every context segment ``x[j-k:j]`` with ``k <= j <= c-1``; the one
-    nearest to the latest ``x[c-k:c]`` (Euclidean, each dimension divided by its context std)
-    wins, and the forecast is ``x[j], x[j+1], …, x[c-1], x[j], …`` (period ``c - j``). With
+    The candidate motifs are the context segments ``x[j-k:j]`` with ``k <= j <= c - exclude``
+    (``exclude`` defaults to ``k``: no overlap with the query); the one nearest to the latest
+    ``x[c-k:c]`` (Euclidean, each dimension divided by its context std) wins, and the forecast is
+    ``x[j], x[j+1], …, x[c-1], x[j], …`` (period ``c - j``). With
     ``use_actions`` the actions join the match. Contexts of fewer than 3 steps fall back to
     persistence.
     """
@@ -54,11 +55,14 @@ class Parrot:
     zero_shot = True
     n_params = 0
 
-    def __init__(self, motif: int = 4, use_actions: bool = False) -> None:
+    def __init__(self, motif: int = 4, use_actions: bool = False, exclude: int | None = None) -> None:
         if int(motif) < 1:
             raise ValueError(f"parrot: motif must be >= 1, got {motif}")
+        if exclude is not None and int(exclude) < 1:
+            raise ValueError(f"parrot: exclude must be >= 1, got {exclude}")
         self.motif = int(motif)
         self.use_actions = bool(use_actions)
+        self.exclude = None if exclude is None else int(exclude)
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
         """Nothing to learn: parroting only reads the context."""
@@ -73,7 +77,12 @@ class Parrot:
         z = np.concatenate([x, u], axis=-1) if self.use_actions else x
         z = (z - z.mean(1, keepdims=True)) / np.maximum(z.std(1, keepdims=True), 1e-8)
         query = z[:, c - k :]  # [B, k, d]
-        ends = np.arange(k, c)  # candidate motif z[j-k:j] is followed by x[j]; j = c is the query itself
+        # Candidate motif z[j-k:j] is followed by x[j]. Ends closer than `exclude` to the query (a
+        # Theiler window) are skipped: on smooth data the one-step-shifted segment is always the
+        # nearest, and copying from it (period 1) would only reproduce persistence.
+        gap = self.exclude if self.exclude is not None else k
+        last = c - gap if c - gap >= k else c - 1
+        ends = np.arange(k, last + 1)
         segs = np.stack([z[:, j - k : j] for j in ends], axis=1)  # [B, J, k, d]
         dist = ((segs - query[:, None]) ** 2).sum(axis=(2, 3))
         j = ends[np.argmin(dist, axis=1)]  # [B]
@@ -139,7 +148,7 @@ class Oracle:
         params: Sequence[str | Mapping[str, Any]] | None = None,
         extra: Any = None,
     ) -> np.ndarray:
-        from dynfm.systems import simulator_from_params
+        from dynfm.systems import has_simulator, simulator_from_params
 
         x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future)
         b, c, dx = x.shape
@@ -154,7 +163,15 @@ class Oracle:
             p = json.loads(params[i]) if isinstance(params[i], str) else dict(params[i])
             ex = self._extra_for(extra, i, b)
             true_dx = int(ex.pop("d_x", p.get("d_x", dx)))
-            step = simulator_from_params(p, **ex)
+            try:
+                step = simulator_from_params(p, **ex)
+            except KeyError as exc:
+                if not has_simulator(p):  # an unknown kind stays the registry's KeyError
+                    raise
+                raise ValueError(
+                    f"oracle: window {i} (kind {p.get('kind')!r}) needs {exc} beyond params; pass the dataset's "
+                    "per-row columns as extra={'f_support': ..., 'f_alpha': ..., 'd_x': ...}"
+                ) from exc
             s = x[i : i + 1, -1, :true_dx].astype(np.float64)
             for t in range(m):
                 s = np.asarray(step(s, acts[i : i + 1, t].astype(np.float64)), dtype=np.float64).reshape(1, -1)[
