@@ -161,6 +161,14 @@ def test_claims_fail_when_the_numbers_say_so() -> None:
     assert "cartpole-fixed-zero 10 %: fnn 2" in ev["F1"]
 
 
+def test_range_claims_need_repeats() -> None:
+    es = paper_like()
+    for e in es:
+        e.n = 1
+    v = verdicts(es)
+    assert v["F2"] == "not measured" and v["F6"] == "not measured" and v["F1"] == "holds"
+
+
 def test_claims_not_measured_without_the_models() -> None:
     es = [e for e in paper_like() if e.model in ("lr", "fnn")]
     assert set(verdicts(es).values()) == {"not measured"}

@@ -8,7 +8,7 @@ Where the paper's wording is qualitative, the test is stated in the table:
 
 * "lowest median MSE / narrowest range at every fraction": Ft against every other trained,
   ranked model at the same fraction, on every dataset Ft was run on; range = max − min (the
-  paper's "range of MSE values across the worst and best runs");
+  paper's "range of MSE values across the worst and best runs"), measured only with ≥ 2 repeats;
 * "Pre beats LR on the fixed cart-pole": Pre's zero-shot median below LR's at every fraction;
 * "comparable to the FNN at low data": Pre's median at most 2× the FNN's at the smallest fraction;
 * "weak where actions matter": on every dataset with inputs, Pre's median above those of Ft and
@@ -63,14 +63,18 @@ class _View:
         return sorted({e.fraction for e in self.e if _base(e.dataset) == ds_base and e.fraction > 0})
 
 
-def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str) -> tuple[str, str]:
+def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str, min_runs: int = 1) -> tuple[str, str]:
     checks, losses = 0, []
     for ds in v.datasets_of(FT):
         for f in v.fracs(ds):
             ft = v.one(FT, ds, f)
-            if ft is None:
+            if ft is None or ft.n < min_runs:
                 continue
-            rivals = [e for e in v.e if _base(e.dataset) == ds and e.fraction == f and e.model != FT and e.ranked]
+            rivals = [
+                e
+                for e in v.e
+                if _base(e.dataset) == ds and e.fraction == f and e.model != FT and e.ranked and e.n >= min_runs
+            ]
             if not rivals:
                 continue
             checks += 1
@@ -78,7 +82,8 @@ def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str) -> 
             if stat(best) <= stat(ft):
                 losses.append(f"{ds} {pct(f)}: {best.model} {fmt(stat(best))} ≤ Ft {fmt(stat(ft))}")
     if not checks:
-        return NOT_MEASURED, "needs fm-ft and another trained model at the same fraction"
+        runs = f" with at least {min_runs} repeats" if min_runs > 1 else ""
+        return NOT_MEASURED, f"needs fm-ft and another trained model at the same fraction{runs}"
     if losses:
         return FAILS, f"Ft is not the {what} in {len(losses)} of {checks} cells: " + "; ".join(losses[:4])
     return HOLDS, f"Ft has the {what} in all {checks} (dataset, fraction) cells"
@@ -99,7 +104,7 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
             ev,
         )
     )
-    verdict, ev = _ft_best_everywhere(v, lambda e: e.max - e.min, "narrowest MSE range")
+    verdict, ev = _ft_best_everywhere(v, lambda e: e.max - e.min, "narrowest MSE range", min_runs=2)
     out.append(
         Claim(
             "F2",
@@ -180,8 +185,8 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
 
     # F6: hardware, 100 %: best ST run beats Ft, Ft's median stays better
     st, ft = v.one(ST, HW_CARTPOLE, 1.0), v.one(FT, HW_CARTPOLE, 1.0)
-    if st is None or ft is None:
-        verdict, ev = NOT_MEASURED, f"needs st and fm-ft at 100 % on {HW_CARTPOLE}"
+    if st is None or ft is None or min(st.n, ft.n) < 2:
+        verdict, ev = NOT_MEASURED, f"needs st and fm-ft at 100 % on {HW_CARTPOLE}, at least 2 repeats each"
     else:
         a, b = st.min < ft.min, ft.median < st.median
         verdict = HOLDS if a and b else FAILS
