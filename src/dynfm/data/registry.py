@@ -19,6 +19,8 @@ import yaml
 
 from dynfm.data.trajectory import DataError
 
+# the C-accelerated safe loader where libyaml is present (same semantics as yaml.safe_load)
+_SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 SPEC_RE = re.compile(r"^(?P<id>[a-z0-9][a-z0-9-]*)(@(?P<version>v[0-9]+))?$")
 REQUIRED_FIELDS = ("id", "version", "builder", "schema", "splits", "seed")
 
@@ -44,14 +46,29 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+_YAML_CACHE: dict[Path, tuple[tuple[int, int], dict[str, Any]]] = {}
+
+
 def load_yaml(path: Path) -> dict[str, Any]:
+    """``yaml.safe_load`` of a mapping, cached by (mtime, size): a recordings config lists every
+    upstream file and takes a second to parse, and the harness resolves datasets many times."""
+    path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        st = path.stat()
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{path}: not found") from exc
+    key = (st.st_mtime_ns, st.st_size)
+    hit = _YAML_CACHE.get(path)
+    if hit and hit[0] == key:
+        return copy.deepcopy(hit[1])
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_SafeLoader)
     except yaml.YAMLError as exc:
         raise DataError(f"{path}: invalid YAML ({exc})") from exc
     if not isinstance(data, dict):
         raise DataError(f"{path}: expected a mapping at the top level")
-    return data
+    _YAML_CACHE[path] = (key, data)
+    return copy.deepcopy(data)
 
 
 def card_header(path: Path) -> dict[str, Any]:
