@@ -2,10 +2,9 @@
 
 1. builds the ``small`` preset of every registered dataset (recordings from ``$DYNFM_MIRROR`` or
    upstream) and prints each one's summary;
-2. runs the smoke benchmark protocol for the reference models that need no pretraining;
-3. rebuilds the leaderboard from the committed results.
-
-Each step says what it does; a step whose layer is not installed is skipped with a message.
+2. runs the smoke protocol live for four models that need no long training (persistence, lr,
+   parrot and the shipped fm-pre checkpoint), into ``runs/demo/`` (a rerun resumes);
+3. rebuilds the leaderboard (``leaderboard/``) from the committed results.
 """
 
 from __future__ import annotations
@@ -33,7 +32,8 @@ def step_datasets() -> None:
         except (OSError, ValueError, KeyError) as exc:
             print(f"  {d.spec}: not built: {exc}")
             continue
-        rows = m.data["summary"]["rows"]
+        order = {"train": 0, "val": 1, "test": 2}
+        rows = dict(sorted(m.data["summary"]["rows"].items(), key=lambda kv: (order.get(kv[0], 9), kv[0])))
         counts = m.data["summary"].get("counts", {})
         extra = f"; {', '.join(f'{k} {v}' for k, v in sorted(counts.items()))}" if counts else ""
         print(
@@ -43,23 +43,27 @@ def step_datasets() -> None:
 
 
 def step_benchmark() -> None:
-    print("== 2. smoke benchmark ==")
-    try:
-        from dynfm.harness.cli import run_protocol  # type: ignore[attr-defined]
-    except ImportError:
-        print("  harness not available in this build; skipped")
-        return
-    run_protocol(REPO / "benchmark" / "smoke.yaml", models=["persistence", "lr"], out_root=REPO / "runs" / "demo")
+    """A small live run: the smoke protocol for the models that train in seconds."""
+    from dynfm.cli import main as cli
+
+    out = REPO / "runs" / "demo"
+    print(f"== 2. live smoke benchmark (results in {out.relative_to(REPO)}/) ==")
+    for model in ("persistence", "lr", "parrot", "fm-pre"):
+        rc = cli(["bench", "run", "--model", model, "--protocol", "smoke", "--results-dir", str(out), "--no-progress"])
+        if rc != 0:
+            raise SystemExit(f"demo: bench run --model {model} failed with exit code {rc}")
 
 
 def step_leaderboard() -> None:
-    print("== 3. leaderboard ==")
-    try:
-        from dynfm.leaderboard.cli import build_leaderboard  # type: ignore[attr-defined]
-    except ImportError:
-        print("  leaderboard not available in this build; skipped")
-        return
-    build_leaderboard(REPO / "leaderboard")
+    """Rebuild the committed leaderboard from the committed results (seconds)."""
+    from dynfm.cli import main as cli
+
+    print("== 3. leaderboard, rebuilt from leaderboard/results/ ==")
+    rc = cli(["leaderboard", "build", "--results-dir", str(REPO / "leaderboard" / "results"),
+              "--out", str(REPO / "leaderboard")])
+    if rc != 0:
+        raise SystemExit(f"demo: leaderboard build failed with exit code {rc}")
+    print(f"  open {REPO / 'leaderboard' / 'index.html'}")
 
 
 def main(argv: list[str] | None = None) -> int:
