@@ -273,7 +273,7 @@ def finalize(d: DatasetDef, cfg: dict, plan: list[ShardSpec], out: Path, ctx: Bu
                 "builder": cfg["builder"],
                 "seed": cfg["seed"],
                 "code_version": __version__,
-                "config": {k: v for k, v in cfg.items() if k != "preset"},
+                "config": {k: v for k, v in cfg.items() if k not in ("preset", "upstream")},
             },
             "schema": schema,
             "files": files,

@@ -148,5 +148,8 @@ def resolve(spec: str) -> DatasetDef:
         raise KeyError(f"{name}: unknown version {version!r}; published: {', '.join(versions)}")
     from dynfm.data.manifest import Manifest
 
-    cfg_old = Manifest.load(old).data["generator"]["config"]
+    published = Manifest.load(old).data
+    cfg_old = dict(published["generator"]["config"])
+    if published.get("upstream"):  # stored once, at the top level of the manifest
+        cfg_old["upstream"] = published["upstream"]
     return DatasetDef(id=name, version=version, folder=folder, config=cfg_old)

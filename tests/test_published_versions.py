@@ -1,0 +1,78 @@
+"""The published versions (``datasets/<id>/v1/manifest.json``) are what the code builds, byte for byte.
+
+A published version never changes: if a builder, a config or a dependency changes the bytes, this
+test fails, and the change has to become a new version instead.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynfm.data import parquet
+from dynfm.data.build import build_dataset
+from dynfm.data.builders import BuildContext, get_builder
+from dynfm.data.manifest import Manifest, sha256_file
+from dynfm.data.registry import card_header, list_datasets, resolve
+
+REPO = Path(__file__).resolve().parents[1]
+IDS = sorted(p.name for p in (REPO / "datasets").iterdir() if (p / "config.yaml").exists())
+
+
+@pytest.mark.parametrize("dataset_id", IDS)
+def test_every_dataset_has_a_consistent_published_manifest(dataset_id: str) -> None:
+    d = resolve(dataset_id)
+    m = Manifest.load(d.published_manifest)
+    assert m.data["dataset_id"] == dataset_id and m.data["version"] == d.version
+    assert m.data["preset"] is None
+    rows = m.data["summary"]["rows"]
+    for split in m.data["splits"]:
+        assert len(m.split_ids(split)) == rows[split] == sum(f["rows"] for f in m.files_of(split))
+    for f in m.data["files"]:
+        assert not f["path"].startswith("/") and ".." not in f["path"]
+    header_rows = (card_header(d.folder / "README.md").get("dynfm") or {}).get("rows")
+    if header_rows:  # the card states the counts of the published version
+        for split, n in header_rows.items():
+            assert rows[split] == n, f"{dataset_id}: card says {split} {n}, manifest {rows[split]}"
+    for key, subsets in (m.data.get("fractions") or {}).items():
+        pool = set(m.split_ids("train"))
+        if subsets != "train":
+            assert all(set(s) <= pool for s in subsets), key
+
+
+def test_registry_lists_every_definition() -> None:
+    assert sorted(d.id for d in list_datasets()) == IDS
+
+
+@pytest.mark.parametrize(
+    "dataset_id", ["cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw", "cartpole-hw", "cartpole-ip02-hw"]
+)
+def test_rebuilding_reproduces_the_published_manifest(dataset_id: str, mirror_dir: Path) -> None:
+    d = resolve(dataset_id)
+    built = build_dataset(dataset_id, progress=False)
+    published = Manifest.load(d.published_manifest)
+    assert [f["sha256"] for f in built.data["files"]] == [f["sha256"] for f in published.data["files"]]
+    assert built.sha256 == published.sha256
+
+
+@pytest.mark.parametrize("dataset_id", ["rkhs-pretrain", "rkhs-control"])
+def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str, tmp_path: Path) -> None:
+    """The full corpus takes minutes; its first file (50,000 rows) is rebuilt and compared instead."""
+    d = resolve(dataset_id)
+    cfg = d.resolved_config()
+    published = Manifest.load(d.published_manifest)
+    builder = get_builder(cfg["builder"])
+    spec = builder.plan(cfg, BuildContext(cache_dir=tmp_path))[0]
+    data = builder.build_shard(cfg, spec, BuildContext(cache_dir=tmp_path))
+    table = parquet.build_table(
+        np.arange(len(data), dtype=np.int64), data.x, data.u, data.dt, data.params, data.columns,
+        meta={"dataset": d.spec, "split": spec.split},
+    )
+    parquet.write_table(tmp_path / "first.parquet", table)
+    first = published.files_of("train")[0]
+    assert first["rows"] == len(data)
+    assert sha256_file(tmp_path / "first.parquet") == first["sha256"]
+    assert json.loads(data.params[0])["kind"] == "rkhs"
