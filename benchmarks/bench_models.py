@@ -4,12 +4,14 @@
 
 * parameter count of each transformer preset;
 * batch-1 prediction latency (c = 32, m = 32, one forward pass) on ONE CPU thread, p50 and p99,
-  for fm-3.4m and st-200k — eager fp32 and, with ``--compile``, torch.compile (inductor) with
-  bf16 autocast; target p50 <= 5 ms for fm-3.4m;
+  for fm-3.4m and st-200k — eager fp32 and, with ``--compile``, torch.compile (inductor, frozen
+  weights; fp32 and bf16 autocast), the path of ``compile_model=True``; target p50 <= 5 ms;
 * training throughput (tokens/s: batch 64 x 64 steps, forward + backward + AdamW) of fm-3.4m with
-  dynfm's training step versus a plain ``nn.TransformerEncoder`` of the same size (d_model 128,
-  20 pre-norm layers, 4 heads, MLP 384, causal mask, linear in/out), measured in the same run and
-  interleaved (A B A B …) so that load from other processes hits both alike; target >= 1.5x.
+  dynfm's training step (fp32, and bf16 autocast with SDPA's math kernel, the trainer's default
+  on bf16 CPUs) versus a plain ``nn.TransformerEncoder`` of the same size (d_model 128, 20
+  pre-norm layers, 4 heads, MLP 384, causal mask, linear in/out; fp32 and bf16 autocast),
+  measured in the same run and interleaved (A B C D A B …) so that load from other processes
+  hits all alike; the medians over rounds are compared; target >= 1.5x.
 
 Numbers are printed, not asserted: this is a shared 2-core machine and timings move with load.
 """
@@ -89,8 +91,10 @@ def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
         torch.nn.utils.clip_grad_norm_(ours.parameters(), 1.0)
         opt_ours.step()
 
-    def step_plain() -> None:
-        loss = ((plain(feats) - target) ** 2).mean()
+    def step_plain(bf16: bool = False) -> None:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = plain(feats)
+        loss = ((out.float() - target) ** 2).mean()
         opt_plain.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(plain.parameters(), 1.0)
@@ -99,6 +103,7 @@ def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
     variants = {"fm-3.4m fp32": lambda: step_ours(False), "plain encoder fp32": step_plain}
     if bf16_too:
         variants["fm-3.4m bf16 autocast"] = lambda: step_ours(True)
+        variants["plain encoder bf16 autocast"] = lambda: step_plain(True)
     for fn in variants.values():  # warm-up
         fn()
     rates: dict[str, list[float]] = {k: [] for k in variants}
@@ -110,19 +115,21 @@ def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
             rates[name].append(b * t * steps / (time.perf_counter() - t0))
     for name, r in rates.items():
         print(f"train tokens/s  {name:24s} median {statistics.median(r):8.0f}  (rounds: {[round(v) for v in r]})")
-    base = statistics.median(rates["plain encoder fp32"])
-    for name in variants:
-        if name.startswith("fm-3.4m"):
-            print(
-                f"throughput ratio {name} / plain encoder fp32 = {statistics.median(rates[name]) / base:.2f}x "
-                "(target >= 1.5x)"
-            )
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    for ours_name in [k for k in variants if k.startswith("fm-3.4m")]:
+        for plain_name in [k for k in variants if k.startswith("plain")]:
+            print(f"throughput ratio {ours_name} / {plain_name} = {med[ours_name] / med[plain_name]:.2f}x")
+    best = max((k for k in variants if k.startswith("fm-3.4m")), key=med.get)
+    print(
+        f"throughput ratio (dynfm's best training setting, {best}, vs plain nn.TransformerEncoder fp32): "
+        f"{med[best] / med['plain encoder fp32']:.2f}x (target >= 1.5x)"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=300, help="latency samples per configuration")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved throughput rounds")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved throughput rounds")
     ap.add_argument("--steps", type=int, default=2, help="training steps per round and model")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile + bf16 autocast latency")
     ap.add_argument("--no-bf16-train", action="store_true", help="skip the bf16-autocast training variant")
@@ -144,18 +151,22 @@ def main() -> None:
         print(f"latency {name} batch-1 c=32 m=32, 1 thread, eager fp32: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
         if args.compile:
             x, u, uf = torch.randn(1, 32, 4), torch.zeros(1, 32, 1), torch.zeros(1, 32, 1)
-            cmodel = torch.compile(model)
-            t0 = time.perf_counter()
+            # What TransformerPredictor(compile_model=True) does: inductor with frozen weights.
+            cf = torch.compile(forecast, options={"freezing": True})
+            for prec in ("fp32", "bf16"):
+                t0 = time.perf_counter()
 
-            def run(cmodel=cmodel, x=x, u=u, uf=uf, model=model):
-                with torch.autocast("cpu", dtype=torch.bfloat16):
-                    return forecast(cmodel, x, u, uf)
+                def run(cf=cf, x=x, u=u, uf=uf, model=model, bf16=prec == "bf16"):
+                    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                        return cf(model, x, u, uf)
 
-            with torch.inference_mode():
-                run()
-            print(f"  (torch.compile took {time.perf_counter() - t0:.0f} s)")
-            p50, p99 = latency(model, args.n, fn=run)
-            print(f"latency {name} batch-1 c=32 m=32, 1 thread, compiled bf16: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
+                with torch.inference_mode():
+                    run()
+                print(f"  (torch.compile, {prec}: {time.perf_counter() - t0:.0f} s)")
+                p50, p99 = latency(model, args.n, fn=run)
+                print(
+                    f"latency {name} batch-1 c=32 m=32, 1 thread, compiled {prec}: p50 {p50:.2f} ms  p99 {p99:.2f} ms"
+                )
     torch.set_num_threads(threads)
     print(f"training throughput on {threads} threads, batch 64 x 64 steps:")
     throughput(args.rounds, args.steps, not args.no_bf16_train)

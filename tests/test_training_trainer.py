@@ -268,3 +268,73 @@ def test_cli_pretrain_then_finetune(tmp_path: Path, capsys) -> None:
     )
     assert rc == 2 and "no pretrained checkpoint" in capsys.readouterr().err
     np.testing.assert_equal((tmp_path / "ft" / "model.safetensors").is_file(), True)
+
+
+def test_cli_run_killed_with_sigkill_resumes_bit_identically(tmp_path: Path) -> None:
+    """A real kill (SIGKILL, no clean-up) in the middle of `dynfm train pretrain`, then a rerun."""
+    import subprocess
+    import sys
+
+    from dynfm.cli import main
+
+    args = [
+        "train",
+        "pretrain",
+        "--synthetic",
+        "24",
+        "--model",
+        "st-200k",
+        "--steps",
+        "7",
+        "--batch-size",
+        "4",
+        "--ckpt-every",
+        "2",
+        "--log-every",
+        "1",
+        "--val-every",
+        "3",
+        "--precision",
+        "fp32",
+        "--threads",
+        "1",
+    ]
+    env = {**os.environ, "DYNFM_FAULT_KILL_AT_STEP": "5", "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "dynfm.cli", *args, "--out", str(tmp_path / "killed")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == -9, proc.stderr[-2000:]
+    assert (tmp_path / "killed" / "checkpoints" / "latest").read_text().strip() == "step-0000004"
+    assert not (tmp_path / "killed" / "model.safetensors").exists()
+    threads = torch.get_num_threads()
+    try:
+        assert main([*args, "--out", str(tmp_path / "killed")]) == 0
+        assert main([*args, "--out", str(tmp_path / "straight")]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    from safetensors.torch import load_file
+
+    a = load_file(str(tmp_path / "killed" / "model.safetensors"))
+    b = load_file(str(tmp_path / "straight" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    rows = (tmp_path / "killed" / "loss.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:] if r.split(",")[2]] == [str(i) for i in range(1, 8)]
+
+
+def test_bf16_autocast_training_step_uses_sdpa_and_matches_fp32(data) -> None:
+    tr, _ = data
+    d = _Data(tr, 8, 2, "t")
+    cfg = _cfg()
+    batch = sample_batch(d, 0, cfg)
+    from dynfm.training.trainer import training_loss
+
+    model = _model()
+    lf = training_loss(model, batch, cfg, autocast=False)
+    lb = training_loss(model, batch, cfg, autocast=True)
+    lb.backward()
+    assert torch.isfinite(lb) and abs(float(lb) - float(lf)) < 0.05 * float(lf)
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in model.parameters())

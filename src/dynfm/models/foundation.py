@@ -57,6 +57,7 @@ class TransformerPredictor:
         batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
+        compile_model: bool = False,
         train_kwargs: dict[str, Any] | None = None,
         out_dir: str | None = None,
         verbose: bool = False,
@@ -72,6 +73,9 @@ class TransformerPredictor:
         self.batch_size = int(batch_size)
         self.device = torch.device(device)
         self.predict_precision = predict_precision  # inference; `precision` is the training option
+        # torch.compile of the forward (inductor): ~20 s once, then the fastest batch-1 latency.
+        self.compile_model = bool(compile_model)
+        self._compiled: Any = None
         self.train_kwargs = {**self.train_defaults, **(train_kwargs or {})}
         self.out_dir = out_dir
         self.verbose = verbose
@@ -102,6 +106,14 @@ class TransformerPredictor:
         self._train(train, val, seed)
 
     # -------------------------------------------------------------- predict
+    def _forecast_fn(self) -> Any:
+        if not self.compile_model:
+            return forecast
+        if self._compiled is None:
+            # freezing: weights become constants, prepacked for oneDNN (the batch-1 win on CPU)
+            self._compiled = torch.compile(forecast, options={"freezing": True})
+        return self._compiled
+
     def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
         """One forward pass per batch of windows; any ``d_x <= max_dx``, ``d_u <= max_du``."""
         x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future, max_dx=self.cfg.max_dx, max_du=self.cfg.max_du)
@@ -117,7 +129,7 @@ class TransformerPredictor:
         ):
             for s in range(0, x.shape[0], self.batch_size):
                 e = min(x.shape[0], s + self.batch_size)
-                pred = forecast(
+                pred = self._forecast_fn()(
                     self.model,
                     torch.from_numpy(x[s:e]).to(self.device),
                     torch.from_numpy(u[s:e]).to(self.device),
@@ -194,6 +206,7 @@ class FMFinetuned(TransformerPredictor):
         batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
+        compile_model: bool = False,
         out_dir: str | None = None,
         verbose: bool = False,
         **train_kwargs: Any,
@@ -205,6 +218,7 @@ class FMFinetuned(TransformerPredictor):
             batch_size=batch_size,
             device=device,
             predict_precision=predict_precision,
+            compile_model=compile_model,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,
@@ -239,6 +253,7 @@ class SmallTransformer(TransformerPredictor):
         batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
+        compile_model: bool = False,
         out_dir: str | None = None,
         verbose: bool = False,
         model_overrides: dict[str, Any] | None = None,
@@ -252,6 +267,7 @@ class SmallTransformer(TransformerPredictor):
             batch_size=batch_size,
             device=device,
             predict_precision=predict_precision,
+            compile_model=compile_model,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,

@@ -22,11 +22,13 @@ The validation loss is the horizon MSE at a fixed context, the quantity the benc
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import signal
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -43,6 +45,9 @@ from dynfm.training import checkpoint as ckpt
 
 # Fields that may differ between a run and its resumption (they do not change the trajectory of
 # the optimization up to the point of the checkpoint).
+# Fault injection for tests: SIGKILL this process right after the given step (and its checkpoint).
+_FAULT_KILL_AT = int(os.environ["DYNFM_FAULT_KILL_AT_STEP"]) if os.environ.get("DYNFM_FAULT_KILL_AT_STEP") else None
+
 RESUMABLE_CHANGES = {"steps", "epochs", "max_seconds", "log_every", "ckpt_every", "keep_checkpoints"}
 
 
@@ -153,6 +158,20 @@ def use_bf16(precision: str, device: torch.device) -> bool:
         return torch.cuda.is_bf16_supported()
     checker = getattr(torch.cpu, "_is_avx512_bf16_supported", None)
     return bool(checker and checker())
+
+
+def attention_backend(device_type: str, bf16: bool) -> contextlib.AbstractContextManager:
+    """SDPA's math kernel for bf16 on CPU, its default kernel otherwise.
+
+    Measured on this project's Sapphire Rapids CPU (batch 64 x 64 steps, 4 heads of 32): the CPU
+    flash kernel's bf16 backward is ~4x slower than the math kernel, and it alone made bf16
+    training slower than fp32; with the math kernel bf16 autocast is the fastest setting.
+    """
+    if device_type == "cpu" and bf16:
+        from torch.nn.attention import SDPBackend, sdpa_kernel
+
+        return sdpa_kernel(SDPBackend.MATH)
+    return contextlib.nullcontext()
 
 
 def lr_at(step: int, cfg: TrainConfig, total: int) -> float:
@@ -272,7 +291,8 @@ def training_loss(
         state_mask=batch["mask"],
         input_noise=batch.get("noise"),
     )
-    with torch.autocast("cpu" if win.feats.device.type == "cpu" else "cuda", dtype=torch.bfloat16, enabled=autocast):
+    dev = win.feats.device.type
+    with torch.autocast(dev, dtype=torch.bfloat16, enabled=autocast), attention_backend(dev, autocast):
         out = model(win.feats)
     sse, count = patch_loss(out.float(), win.x_norm, win.dim_valid, cfg.huber_delta)
     return sse / count.clamp_min(1.0)
@@ -297,7 +317,8 @@ def validation_loss(
         x = torch.from_numpy(data.x[chunk, :t])
         u = torch.from_numpy(data.u[chunk, :t])
         win = build_features(x, u, c, model.cfg, d_x=torch.from_numpy(data.dims[chunk]))
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+        dev = win.feats.device.type
+        with torch.autocast(dev, dtype=torch.bfloat16, enabled=autocast), attention_backend(dev, autocast):
             out = model(win.feats)
         pred = horizon_from_output(out.float(), c, t - c)
         w = win.dim_valid[:, None, :]
@@ -504,6 +525,8 @@ def train(
             save(state["step"])
         if on_step is not None:
             on_step(state["step"])
+        if _FAULT_KILL_AT is not None and state["step"] == _FAULT_KILL_AT:
+            os.kill(os.getpid(), signal.SIGKILL)  # fault injection: the kill/resume test of the CLI
         if stop:
             break
 
