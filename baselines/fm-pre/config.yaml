@@ -7,6 +7,9 @@ options: {}
 pretraining:
   command: >-
     dynfm train pretrain --dataset rkhs-pretrain --preset bench20k --model fm-3.4m
-    --out runs/fm-pre-v1 --steps 450 --batch-size 64 --lr 1e-3 --warmup-steps 40
-    --max-seconds 780 --ckpt-every 50 --val-every 50 --log-every 10 --precision fp32
+    --out runs/fm-pre-v2 --steps 900 --batch-size 64 --lr 1e-3 --warmup-steps 60
+    --max-seconds 780 --ckpt-every 100 --val-every 100 --log-every 10 --precision auto
     --threads 2 --seed 0 --release baselines/fm-pre --release-dtype bf16
+  steps: 900
+  tokens: 3686400
+  wall_seconds: 494

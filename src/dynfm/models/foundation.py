@@ -213,6 +213,7 @@ class FMFinetuned(TransformerPredictor):
     ) -> None:
         model, meta = load_pretrained(checkpoint)
         self.checkpoint_info = meta.get("info", {})
+        self._pretrained = {k: v.detach().clone() for k, v in model.state_dict().items()}
         super().__init__(
             model,
             batch_size=batch_size,
@@ -223,6 +224,11 @@ class FMFinetuned(TransformerPredictor):
             out_dir=out_dir,
             verbose=verbose,
         )
+
+    def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
+        """Every fit starts again from the pretrained weights, so repeats are independent."""
+        self.model.load_state_dict(self._pretrained)
+        self._train(train, val, seed)
 
 
 class SmallTransformer(TransformerPredictor):
