@@ -551,26 +551,25 @@ def manifest_sha256(ts: Any, d: DatasetEntry) -> str | None:
 
 
 def current_dataset_sha256(spec: str, preset: str | None) -> str | None:
-    """sha256 of the current manifest of a dataset (built one for a preset); None if unknown."""
+    """sha256 of the current manifest of a dataset; None if unknown.
+
+    For a published version that is its ``datasets/<id>/vN/manifest.json`` (what every user's
+    build must reproduce); for a preset, which is never published, the locally built manifest.
+    """
     import hashlib
 
-    try:
-        from dynfm.data import api
+    from dynfm.data import api, registry
 
-        man = api.open_manifest(spec, preset=preset, build=False, progress=False)
-        if getattr(man, "sha256", None):
-            return str(man.sha256)
-        return hashlib.sha256(Path(man.path).read_bytes()).hexdigest()
-    except (ImportError, AttributeError, FileNotFoundError, KeyError):
-        pass
-    if preset:
-        return None
+    if not preset:
+        try:
+            path = registry.resolve(spec).published_manifest
+            if path.exists():
+                return hashlib.sha256(path.read_bytes()).hexdigest()
+        except (FileNotFoundError, KeyError, ValueError):
+            return None
     try:
-        from dynfm.data import registry
-
-        path = registry.resolve(spec).published_manifest
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except (ImportError, AttributeError, FileNotFoundError, KeyError, ValueError):
+        return str(api.open_manifest(spec, preset=preset, build=False, progress=False).sha256)
+    except (FileNotFoundError, KeyError, ValueError):
         return None
 
 
