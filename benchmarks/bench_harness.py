@@ -30,7 +30,8 @@ sys.path.insert(0, str(REPO / "src"))
 
 from dynfm.data.trajectory import TrajectorySet  # noqa: E402
 from dynfm.harness.protocol import parse_protocol  # noqa: E402
-from dynfm.harness.runner import ResultsFile, run_benchmark  # noqa: E402
+from dynfm.harness.results_file import ResultsFile  # noqa: E402
+from dynfm.harness.runner import run_benchmark  # noqa: E402
 
 N_TEST, L, DX = 2000, 64, 4
 _SETS: dict[str, TrajectorySet] = {}

@@ -11,15 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dynfm.harness.model_spec import ModelSpecError, resolve_model
 from dynfm.harness.protocol import load_protocol
-from dynfm.harness.runner import (
-    FolderLock,
-    ModelSpecError,
-    ResultsFile,
-    RunnerLocked,
-    resolve_model,
-    run_benchmark,
-)
+from dynfm.harness.results_file import FolderLock, ResultsFile, RunnerLocked
+from dynfm.harness.runner import run_benchmark
 from test_harness_toys import toy_loader, write_protocol, write_user_model
 
 TOYS = str(Path(__file__).with_name("test_harness_toys.py"))
@@ -135,7 +130,7 @@ def test_a_second_runner_on_the_same_folder_refuses(tmp_path: Path) -> None:
         [
             sys.executable,
             "-c",
-            "import sys, time; from pathlib import Path; from dynfm.harness.runner import FolderLock\n"
+            "import sys, time; from pathlib import Path; from dynfm.harness.results_file import FolderLock\n"
             "with FolderLock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(30)",
             str(folder),
         ],

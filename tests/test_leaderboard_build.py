@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dynfm.harness.runner import ResultsFile
+from dynfm.harness.results_file import ResultsFile
 from dynfm.leaderboard import claims, tables
 from dynfm.leaderboard.cli import build_leaderboard
 from dynfm.leaderboard.tables import Entry

@@ -1,8 +1,10 @@
 """The benchmark harness: protocols, the runner, metrics and submissions (DESIGN.md "Results")."""
 
 from dynfm.harness.metrics import score
+from dynfm.harness.model_spec import resolve_model
 from dynfm.harness.protocol import Protocol, load_protocol
-from dynfm.harness.runner import ResultsFile, resolve_model, run_benchmark
+from dynfm.harness.results_file import ResultsFile
+from dynfm.harness.runner import run_benchmark
 from dynfm.harness.submission import Submission, load_submission
 
 __all__ = [

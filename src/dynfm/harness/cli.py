@@ -25,8 +25,9 @@ def _parse_bool(v: str) -> bool:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from dynfm.harness.model_spec import BUILTINS
     from dynfm.harness.protocol import load_protocol
-    from dynfm.harness.runner import BUILTINS, run_benchmark
+    from dynfm.harness.runner import run_benchmark
 
     protocol = load_protocol(args.protocol)
     overrides = {}

@@ -15,26 +15,20 @@ How a run is executed, and why:
   hang the matrix; a process can. A model that raises, hangs, dies, returns the wrong shape or
   NaN is recorded as ``failed`` with the reason and the matrix goes on. ``--workers N`` runs N
   such children at once. The parent never initializes CUDA, so children can.
-* **Ray.** ``--engine ray`` sends each run as a Ray task (``ray.init(address=...)`` for a
-  cluster, a local instance otherwise); the task loads its data on its worker and runs inline;
-  the driver enforces ``fit_s + predict_s`` per task and force-cancels (kills the worker of) a
-  task that exceeds it.
-* **Results.** Only the parent writes. Each record is one ``os.write`` of a complete line to a
-  file opened with ``O_APPEND``, followed by ``fsync``: a kill leaves at most one cut last line,
-  which the next run truncates (the fragment is kept in ``results.jsonl.cut``) before resuming.
-  Runs already recorded are skipped. A lock file (``.lock``, an OS-level ``flock`` released when
-  the process dies) makes a second runner on the same folder refuse instead of interleaving.
+* **Ray.** ``--engine ray`` sends each run as a Ray task instead: `dynfm.harness.ray_engine`.
+* **Results.** Only the parent writes, one fsynced line per run, into a folder it holds a lock
+  on; runs already recorded are skipped and a cut last line is repaired before resuming:
+  `dynfm.harness.results_file`.
+
+What ``--model`` may name and how it is checked before any run starts is
+`dynfm.harness.model_spec`. The names of those modules are re-exported here, so that
+``from dynfm.harness.runner import ResultsFile, resolve_model, ...`` keeps working.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import importlib
-import importlib.metadata
-import importlib.util
-import inspect
-import json
 import multiprocessing as mp
 import os
 import platform
@@ -42,8 +36,8 @@ import random
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 from typing import Any
@@ -52,423 +46,28 @@ import numpy as np
 
 from dynfm import __version__
 from dynfm.harness import metrics
+from dynfm.harness.model_spec import (  # noqa: F401 - re-exported
+    BUILTIN_KINDS,
+    BUILTIN_PRETRAINING,
+    BUILTINS,
+    ModelSpec,
+    ModelSpecError,
+    filter_kwargs,
+    resolve_model,
+)
 from dynfm.harness.protocol import DatasetEntry, Protocol
+from dynfm.harness.results_file import (  # noqa: F401 - re-exported
+    LOCK_FILE,
+    RESULTS_FILE,
+    FolderLock,
+    ResultsFile,
+    RunnerLocked,
+    run_key,
+)
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
 from dynfm.harness.submission import Submission, load_submission
 
-RESULTS_FILE = "results.jsonl"
-LOCK_FILE = ".lock"
-BUILTINS = ("lr", "fnn", "st", "fm-pre", "fm-ft", "persistence", "parrot", "oracle")
-# Default submission kind of the built-in models; user models say it themselves (attribute
-# ``kind``) or on the command line (``--kind``).
-BUILTIN_KINDS = {
-    "lr": "from-scratch",
-    "fnn": "from-scratch",
-    "st": "from-scratch",
-    "fm-pre": "zero-shot",
-    "fm-ft": "fine-tuned",
-    "persistence": "reference",
-    "parrot": "reference",
-    "oracle": "reference",
-}
-BUILTIN_PRETRAINING = {"fm-pre": ["rkhs-pretrain"], "fm-ft": ["rkhs-pretrain"]}
 STATUSES = ("ok", "failed", "not_applicable")
-
-
-class ModelSpecError(ValueError):
-    """A ``--model`` spec that cannot be turned into a Predictor; says what to write instead."""
-
-
-class RunnerLocked(RuntimeError):
-    """Another runner holds the results folder."""
-
-
-# ====================================================================== model specs
-@dataclass
-class ModelSpec:
-    """A resolved ``--model``: how to build the predictor, its default name and kind."""
-
-    spec: str
-    name: str
-    kind: str
-    factory: Callable[..., Any] = field(repr=False)
-    builtin: bool = False
-    zero_shot_attr: bool | None = None
-    pretraining_data: list[str] | None = None
-
-    def build(self, budget: dict[str, Any]) -> Any:
-        """Instantiate with the protocol's budget, keeping only kwargs the constructor accepts."""
-        return self.factory(**filter_kwargs(self.factory, budget, builtin=self.builtin))
-
-    def signature_target(self) -> Any:
-        """The class whose constructor takes the options (the built-in class for a built-in name)."""
-        if self.builtin:
-            try:
-                from dynfm.models.registry import builtin_class
-
-                return builtin_class(self.spec)
-            except (ImportError, KeyError, AttributeError):
-                return None
-        return self.factory
-
-    def budget(self, protocol: Protocol, name: str, device: str | None = None) -> dict[str, Any]:
-        """The protocol's options for this model (+ ``device``), checked before any run starts.
-
-        A built-in model gets exactly its entry of ``budgets`` and an option it does not take is
-        an error naming the field; another model's options are filtered to what it accepts (the
-        ``"*"`` entry is generic). ``device`` goes only to constructors that take it.
-        """
-        key = self.name if self.builtin else name
-        opts = protocol.budget(key)
-        target = self.signature_target()
-        try:
-            sig = inspect.signature(target) if target is not None else None
-        except (TypeError, ValueError):
-            sig = None
-        var_kw = sig is None or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
-        if self.builtin and sig is not None and not var_kw:
-            unknown = sorted(set(opts) - set(sig.parameters))
-            if unknown:
-                raise ValueError(
-                    f"{protocol.path}: field 'budgets.{key}': {self.spec} takes no option(s) {unknown}; "
-                    f"it takes {sorted(n for n in sig.parameters if n != 'self')}"
-                )
-        if device:
-            if sig is not None and (var_kw or "device" in sig.parameters):
-                opts["device"] = device
-        return opts
-
-    def zero_shot(self, kind: str) -> bool:
-        """Runs at fraction 0: zero-shot submissions and references, unless the class says otherwise."""
-        if self.zero_shot_attr is not None:
-            return bool(self.zero_shot_attr)
-        return kind in ("zero-shot", "reference")
-
-
-def filter_kwargs(factory: Callable[..., Any], kwargs: dict[str, Any], *, builtin: bool = False) -> dict[str, Any]:
-    """The kwargs a constructor takes: all of them if it has ``**kwargs`` (or is a built-in getter)."""
-    if builtin or not kwargs:
-        return dict(kwargs)
-    try:
-        sig = inspect.signature(factory)
-    except (TypeError, ValueError):
-        return dict(kwargs)
-    if any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values()):
-        return dict(kwargs)
-    return {k: v for k, v in kwargs.items() if k in sig.parameters}
-
-
-def _check_class(obj: Any, spec: str) -> None:
-    if not callable(obj):
-        raise ModelSpecError(f"--model {spec}: {obj!r} is not a class or factory")
-    if inspect.isclass(obj):
-        missing = [m for m in ("fit", "predict") if not callable(getattr(obj, m, None))]
-        if missing:
-            raise ModelSpecError(
-                f"--model {spec}: class {obj.__name__} has no {' and no '.join(missing)} method; a Predictor "
-                "needs fit(train, val, *, seed) and predict(x_ctx, u_ctx, u_future) -> [B, m, d_x]"
-            )
-
-
-def _load_file_module(path: Path) -> Any:
-    mod_name = "dynfm_submission_" + "".join(ch if ch.isalnum() else "_" for ch in str(path.resolve()))
-    if mod_name in sys.modules:
-        return sys.modules[mod_name]
-    spec = importlib.util.spec_from_file_location(mod_name, path)
-    if spec is None or spec.loader is None:
-        raise ModelSpecError(f"{path}: cannot be imported as a Python module")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[mod_name] = module  # so that dataclasses, pickling and spawn find it
-    try:
-        spec.loader.exec_module(module)
-    except Exception as exc:
-        del sys.modules[mod_name]
-        raise ModelSpecError(f"{path}: importing the model file failed: {type(exc).__name__}: {exc}") from exc
-    return module
-
-
-def _attr(module: Any, cls_name: str, where: str, spec: str) -> Any:
-    if not hasattr(module, cls_name):
-        classes = sorted(
-            n
-            for n, v in vars(module).items()
-            if inspect.isclass(v) and not n.startswith("_") and getattr(v, "__module__", None) == module.__name__
-        )
-        raise ModelSpecError(
-            f"--model {spec}: {where} has no {cls_name!r}; it defines: {', '.join(classes) or 'no classes'}"
-        )
-    return getattr(module, cls_name)
-
-
-def _model_name(obj: Any, fallback: str) -> str:
-    name = getattr(obj, "name", None)
-    if isinstance(name, str) and name and not isinstance(getattr(type(obj), "name", None), property):
-        return name
-    return fallback
-
-
-def resolve_model(spec: str) -> ModelSpec:
-    """``--model`` → `ModelSpec`: a built-in, ``file.py:Class``, ``package.module:Class`` or an entry point.
-
-    Errors are raised here, before any run starts: a file without ``:Class``, a missing class,
-    a class without ``predict`` — so that the user fixes the spec instead of reading a matrix of
-    identical failures.
-    """
-    spec = spec.strip()
-    if not spec:
-        raise ModelSpecError(
-            "--model is empty: give a built-in name, path/to/model.py:ClassName or package.module:ClassName"
-        )
-    if spec in BUILTINS:
-        from dynfm import models as _models
-
-        get = getattr(_models, "get", None)
-        if get is None:
-            raise ModelSpecError(f"--model {spec}: dynfm.models.get is not available in this installation")
-        cls: Any = None
-        try:  # import the model's module (torch, ...) here, once: forked runs then share it
-            from dynfm.models.registry import builtin_class
-
-            cls = builtin_class(spec)
-        except (ImportError, AttributeError, KeyError):
-            pass
-        zs = getattr(cls, "zero_shot", None)
-        pre = getattr(cls, "pretraining_data", None) or BUILTIN_PRETRAINING.get(spec)
-        return ModelSpec(
-            spec=spec,
-            name=spec,
-            kind=BUILTIN_KINDS[spec],
-            factory=lambda **kw: get(spec, **kw),
-            builtin=True,
-            zero_shot_attr=zs if isinstance(zs, bool) else None,
-            pretraining_data=list(pre) if pre else None,
-        )
-    path_part, sep, cls_name = spec.rpartition(":")
-    if not sep:
-        if spec.endswith(".py") or os.sep in spec or Path(spec).exists():
-            raise ModelSpecError(f"--model {spec}: a file needs the class to use: write {spec}:ClassName")
-        return _resolve_entry_point(spec)
-    if not cls_name.isidentifier():
-        raise ModelSpecError(f"--model {spec}: {cls_name!r} after ':' is not a class name")
-    if path_part.endswith(".py") or os.sep in path_part:
-        path = Path(path_part)
-        if not path.exists():
-            raise ModelSpecError(f"--model {spec}: file {path} not found")
-        obj = _attr(_load_file_module(path), cls_name, str(path), spec)
-    else:
-        try:
-            module = importlib.import_module(path_part)
-        except ImportError as exc:
-            raise ModelSpecError(f"--model {spec}: cannot import module {path_part!r}: {exc}") from exc
-        obj = _attr(module, cls_name, f"module {path_part}", spec)
-    _check_class(obj, spec)
-    return _spec_from_obj(spec, obj, cls_name)
-
-
-def _resolve_entry_point(spec: str) -> ModelSpec:
-    eps = importlib.metadata.entry_points(group="dynfm.models")
-    for ep in eps:
-        if ep.name == spec:
-            obj = ep.load()
-            _check_class(obj, spec)
-            return _spec_from_obj(spec, obj, spec)
-    known = sorted({*BUILTINS, *(ep.name for ep in eps)})
-    raise ModelSpecError(
-        f"--model {spec}: not a built-in model or a `dynfm.models` entry point (known: {', '.join(known)}); "
-        "for your own class write path/to/model.py:ClassName or package.module:ClassName"
-    )
-
-
-def _spec_from_obj(spec: str, obj: Any, fallback: str) -> ModelSpec:
-    kind = getattr(obj, "kind", None)
-    if kind not in BUILTIN_KINDS.values():
-        kind = "from-scratch"
-    zs = getattr(obj, "zero_shot", None)
-    pre = getattr(obj, "pretraining_data", None)
-    if isinstance(pre, str):
-        pre = [pre]
-    return ModelSpec(
-        spec=spec,
-        name=_model_name(obj, fallback.lower()),
-        kind=kind,
-        factory=obj,
-        zero_shot_attr=zs if isinstance(zs, bool) else None,
-        pretraining_data=list(pre) if isinstance(pre, (list, tuple)) else None,
-    )
-
-
-# ====================================================================== results file
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-class ResultsFile:
-    """``results.jsonl``: appended one complete, fsynced line at a time; repaired on open."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-
-    def repair(self) -> int:
-        """Cut a last line that has no newline (a killed write); returns the bytes removed.
-
-        The fragment is appended to ``results.jsonl.cut`` for inspection, never silently lost.
-        Every complete line stays byte-for-byte as it was.
-        """
-        if not self.path.exists():
-            return 0
-        data = self.path.read_bytes()
-        if not data or data.endswith(b"\n"):
-            return 0
-        keep = data.rfind(b"\n") + 1
-        with open(self.path.with_name(self.path.name + ".cut"), "ab") as fh:
-            fh.write(data[keep:] + b"\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        with open(self.path, "r+b") as fh:
-            fh.truncate(keep)
-            fh.flush()
-            os.fsync(fh.fileno())
-        return len(data) - keep
-
-    def read(self) -> list[dict[str, Any]]:
-        """All records; a complete line that is not JSON is an error naming its line number."""
-        if not self.path.exists():
-            return []
-        out = []
-        with open(self.path, encoding="utf-8") as fh:
-            for i, line in enumerate(fh, 1):
-                if not line.strip():
-                    continue
-                if not line.endswith("\n"):
-                    raise ValueError(
-                        f"{self.path}: line {i} is cut (no newline); a rerun of `dynfm bench run` repairs it"
-                    )
-                try:
-                    rec = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise ValueError(f"{self.path}: line {i} is not valid JSON ({exc.msg})") from exc
-                if not isinstance(rec, dict):
-                    raise ValueError(f"{self.path}: line {i} is not a JSON object")
-                out.append(rec)
-        return out
-
-    def append(self, record: dict[str, Any]) -> None:
-        """One ``write`` of one whole line with ``O_APPEND``, then ``fsync``: no torn records."""
-        line = (json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n").encode("utf-8")
-        new = not self.path.exists()
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            view = memoryview(line)
-            while view:
-                n = os.write(fd, view)
-                view = view[n:]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        if new:
-            _fsync_dir(self.path.parent)
-
-    def rewrite(self, records: Iterable[dict[str, Any]]) -> None:
-        """Replace the file atomically (temp + rename): used to drop failed runs for a retry."""
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            for r in records:
-                fh.write(json.dumps(r, allow_nan=False, separators=(",", ":")) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(self.path)
-        _fsync_dir(self.path.parent)
-
-
-def run_key(rec: dict[str, Any]) -> tuple:
-    """What makes a run unique within a submission."""
-    return (
-        rec.get("protocol"),
-        rec.get("model"),
-        rec.get("dataset"),
-        rec.get("preset"),
-        round(float(rec.get("fraction", -1)), 6),
-        int(rec.get("repeat", -1)),
-    )
-
-
-class FolderLock:
-    """An exclusive, non-blocking lock on a results folder.
-
-    POSIX: ``flock`` on ``<folder>/.lock`` (released by the kernel if the process dies), holding
-    the owner's pid; the file is removed on release so that it never lingers in a checkout. After
-    locking, the path is checked to still name the locked file — a runner that opened the file
-    just before its previous owner removed it would otherwise hold a lock on a ghost. Elsewhere:
-    `filelock`.
-    """
-
-    def __init__(self, folder: Path) -> None:
-        self.path = Path(folder) / LOCK_FILE
-        self._fd: int | None = None
-        self._fallback: Any = None
-
-    def _refuse(self) -> RunnerLocked:
-        owner = ""
-        try:
-            pid = self.path.read_text().strip()
-            owner = f" by process {pid}" if pid else ""
-        except OSError:
-            pass
-        return RunnerLocked(
-            f"{self.path.parent}: another `dynfm bench run` is writing this results folder "
-            f"(lock {self.path} is held{owner}); wait for it to finish or use another --results-dir"
-        )
-
-    def __enter__(self) -> FolderLock:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows
-            import filelock
-
-            self._fallback = filelock.FileLock(str(self.path), timeout=0)
-            try:
-                self._fallback.acquire()
-            except filelock.Timeout:
-                raise self._refuse() from None
-            return self
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise self._refuse() from None
-        try:
-            same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-        except FileNotFoundError:
-            same = False
-        if not same:
-            os.close(fd)
-            raise self._refuse()
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        self._fd = fd
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._fallback is not None:  # pragma: no cover - Windows
-            self._fallback.release()
-            return
-        if self._fd is not None:
-            try:
-                os.unlink(self.path)
-            except FileNotFoundError:
-                pass
-            os.close(self._fd)  # closing the last descriptor releases the flock
-            self._fd = None
 
 
 # ====================================================================== host and data
@@ -950,118 +549,6 @@ def _stop(job: _Job) -> None:
         job.proc.join(5)
 
 
-_RAY_CACHES: dict[Any, DataCache] = {}
-
-
-def _ray_task(
-    model_spec_str: str,
-    name: str,
-    protocol: Protocol,
-    cell: Cell,
-    zero_shot: bool,
-    budget: dict[str, Any],
-    loader: Callable[..., Any] | None = None,
-) -> dict[str, Any]:
-    """A Ray task: load its data on the worker (cached per worker process), run inline, score."""
-    key = None if loader is None else getattr(loader, "__qualname__", repr(loader))
-    if key not in _RAY_CACHES:
-        _RAY_CACHES[key] = DataCache(loader or _load)
-    data = _RAY_CACHES[key].run_data(protocol, cell, zero_shot=zero_shot)
-    events: list[tuple] = []
-    try:
-        spec = resolve_model(model_spec_str)
-    except ModelSpecError as exc:
-        events.append(("error", "init", str(exc)))
-    else:
-        fit_predict(spec, budget, data, cell.seed, protocol.batch_size, lambda *m: events.append(m), threads=1)
-    fit_s = n_params = None
-    final: tuple | None = None
-    for ev in events:
-        if ev[0] == "fit_done":
-            fit_s, n_params = ev[1], ev[2]
-        else:
-            final = ev
-    job = _Job(cell, data, None, None, 0.0, fit_s=fit_s, n_params=n_params)
-    return _finish_job(job, final, name=name, protocol=protocol, why="the run produced no result")
-
-
-def run_ray(
-    model: ModelSpec,
-    protocol: Protocol,
-    cells: list[Cell],
-    *,
-    name: str,
-    zero_shot: bool,
-    address: str | None,
-    on_record: Callable[[dict[str, Any]], None],
-    on_start: Callable[[Cell], None],
-    cache: DataCache,
-    num_cpus: int | None = None,
-    budget: dict[str, Any] | None = None,
-) -> None:
-    """Ray tasks, at most one per CPU in flight so that a task's deadline counts from its start."""
-    try:
-        import ray
-    except ImportError as exc:
-        raise RuntimeError("--engine ray needs Ray: pip install 'dynfm[distributed]'") from exc
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
-    slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
-    remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
-    custom_loader = None if cache.loader is _load else cache.loader  # tests and custom sources only
-    limit = protocol.fit_timeout_s + protocol.predict_timeout_s
-    queue = list(cells)
-    inflight: dict[Any, tuple[Cell, float]] = {}
-    while queue or inflight:
-        while queue and len(inflight) < slots:
-            cell = queue.pop(0)
-            on_start(cell)
-            ref = remote.remote(model.spec, name, protocol, cell, zero_shot, budget or {}, custom_loader)
-            inflight[ref] = (cell, time.monotonic())
-        ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
-        for ref in ready:
-            cell, _t = inflight.pop(ref)
-            try:
-                rec = ray.get(ref)
-            except Exception as exc:  # noqa: BLE001 - a dead worker fails this run only
-                rec = make_record(
-                    name=name,
-                    protocol=protocol,
-                    cell=cell,
-                    data=None,
-                    status="failed",
-                    error=f"ray task failed: {_short_tb(exc)}",
-                    dataset_sha256=_sha_for(cache, cell.dataset),
-                )
-            on_record(rec)
-        now = time.monotonic()
-        for ref, (cell, t0) in list(inflight.items()):
-            if now - t0 > limit:
-                ray.cancel(ref, force=True)
-                inflight.pop(ref)
-                on_record(
-                    make_record(
-                        name=name,
-                        protocol=protocol,
-                        cell=cell,
-                        data=None,
-                        status="failed",
-                        error=f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray)",
-                        dataset_sha256=_sha_for(cache, cell.dataset),
-                    )
-                )
-
-
-def _sha_for(cache: DataCache, d: DatasetEntry) -> str | None:
-    try:
-        return manifest_sha256(cache.split(d, "test"), d)
-    except Exception:  # noqa: BLE001
-        return None
-
-
 # ====================================================================== the matrix
 @dataclass
 class RunSummary:
@@ -1225,6 +712,8 @@ def run_benchmark(
                     budget=budget,
                 )
             elif engine == "ray":
+                from dynfm.harness.ray_engine import run_ray
+
                 run_ray(
                     model,
                     protocol,
@@ -1251,3 +740,15 @@ def run_benchmark(
             repaired_bytes=repaired,
             seconds=time.monotonic() - t_begin,
         )
+
+
+def __getattr__(name: str) -> Any:
+    """``runner.run_ray`` and ``runner._ray_task``, re-exported lazily from `dynfm.harness.ray_engine`.
+
+    Lazily because that module imports this one (the engine runs the runs defined here).
+    """
+    if name in ("run_ray", "_ray_task"):
+        from dynfm.harness import ray_engine
+
+        return getattr(ray_engine, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

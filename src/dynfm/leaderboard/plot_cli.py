@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from dynfm.harness.runner import RESULTS_FILE, ResultsFile
+from dynfm.harness.results_file import RESULTS_FILE, ResultsFile
 from dynfm.harness.submission import FILENAME, Submission, SubmissionError, load_submission
 from dynfm.leaderboard import plots, tables
 from dynfm.leaderboard.validate import find_submissions

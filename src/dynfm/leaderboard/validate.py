@@ -29,7 +29,8 @@ from typing import Any
 from dynfm import __version__
 from dynfm.harness import runner
 from dynfm.harness.protocol import Protocol, load_protocol
-from dynfm.harness.runner import RESULTS_FILE, STATUSES, ResultsFile, run_key
+from dynfm.harness.results_file import RESULTS_FILE, ResultsFile, run_key
+from dynfm.harness.runner import STATUSES
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
 from dynfm.harness.submission import Submission, SubmissionError, load_submission
 
