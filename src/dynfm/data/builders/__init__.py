@@ -66,6 +66,26 @@ class BuildContext:
         return download.fetch(url, sha256, cache_dir=self.cache_dir, mirror=self.mirror, offline=self.offline)
 
 
+def as_range(value: Any, field: str, where: str = "config") -> tuple[float, float]:
+    """A hyperparameter given as a number (fixed) or as ``[low, high]`` (uniform per trajectory).
+
+    Errors name the file and the field: ``<where>: generator.<field> ...``.
+    """
+    from dynfm.data.trajectory import DataError
+
+    def is_num(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if is_num(value):
+        return float(value), float(value)
+    if isinstance(value, (list, tuple)) and len(value) == 2 and all(is_num(v) for v in value):
+        lo, hi = float(value[0]), float(value[1])
+        if lo > hi:
+            raise DataError(f"{where}: generator.{field} range [{lo}, {hi}] is inverted (low > high)")
+        return lo, hi
+    raise DataError(f"{where}: generator.{field} must be a number or [low, high], got {value!r}")
+
+
 class Builder(Protocol):
     def plan(self, cfg: dict[str, Any], ctx: BuildContext) -> list[ShardSpec]: ...
 

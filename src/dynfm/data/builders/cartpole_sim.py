@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.data.builders import SPLITS, BuildContext, ShardData, ShardSpec, register_builder
+from dynfm.data.builders import SPLITS, BuildContext, ShardData, ShardSpec, as_range, register_builder
 from dynfm.data.trajectory import DataError
 from dynfm.systems import cartpole
 from dynfm.systems.noise import pink_noise
@@ -45,19 +45,7 @@ _X0_NAMES = cartpole.STATE_NAMES
 
 
 def _range(value: Any, field: str) -> tuple[float, float]:
-    """A fixed number or a ``[low, high]`` pair, as ``(low, high)``; errors name the field."""
-    if isinstance(value, bool):
-        raise DataError(f"config generator.{field}: expected a number or [low, high], got {value!r}")
-    if isinstance(value, (int, float)):
-        return float(value), float(value)
-    if isinstance(value, (list, tuple)) and len(value) == 2 and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
-    ):
-        lo, hi = float(value[0]), float(value[1])
-        if lo > hi:
-            raise DataError(f"config generator.{field}: low {lo} > high {hi}")
-        return lo, hi
-    raise DataError(f"config generator.{field}: expected a number or [low, high], got {value!r}")
+    return as_range(value, field)
 
 
 def parse_generator(cfg: dict[str, Any]) -> dict[str, Any]:

@@ -25,22 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.data.builders import BuildContext, ShardData, ShardSpec, register_builder
+from dynfm.data.builders import BuildContext, ShardData, ShardSpec, as_range, register_builder
 from dynfm.data.trajectory import DataError
 from dynfm.systems.noise import pink_noise
 from dynfm.systems.rkhs import evaluate, rkhs_norms
-
-
-def _as_range(value: Any, name: str, where: str) -> tuple[float, float]:
-    """A hyperparameter given as a number (fixed) or as ``[lo, hi]`` (uniform per trajectory)."""
-    if isinstance(value, (int, float)):
-        return float(value), float(value)
-    if isinstance(value, (list, tuple)) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value):
-        lo, hi = float(value[0]), float(value[1])
-        if lo > hi:
-            raise DataError(f"{where}: generator.{name} range [{lo}, {hi}] is inverted")
-        return lo, hi
-    raise DataError(f"{where}: generator.{name} must be a number or [lo, hi], got {value!r}")
 
 
 def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -98,7 +86,7 @@ def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
             f"{where}: generator.d_x entries must be integers in [1, schema.d_x = {d_max}], got {g['d_x']!r}"
         )
     g["d_x"] = dims
-    g["lengthscale"] = _as_range(g["lengthscale"], "lengthscale", where)
+    g["lengthscale"] = as_range(g["lengthscale"], "lengthscale", where)
     if g["lengthscale"][0] <= 0:
         raise DataError(f"{where}: generator.lengthscale must be > 0")
     g.setdefault("x_guard", 10.0 * max(abs(g["x_min"]), abs(g["x_max"])))
