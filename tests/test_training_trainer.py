@@ -325,7 +325,7 @@ def test_cli_run_killed_with_sigkill_resumes_bit_identically(tmp_path: Path) -> 
     assert [r.split(",")[0] for r in rows[1:] if r.split(",")[2]] == [str(i) for i in range(1, 8)]
 
 
-def test_bf16_autocast_training_step_uses_sdpa_and_matches_fp32(data) -> None:
+def test_bf16_autocast_training_step_matches_fp32(data) -> None:
     tr, _ = data
     d = _Data(tr, 8, 2, "t")
     cfg = _cfg()
@@ -333,8 +333,8 @@ def test_bf16_autocast_training_step_uses_sdpa_and_matches_fp32(data) -> None:
     from dynfm.training.trainer import training_loss
 
     model = _model()
-    lf = training_loss(model, batch, cfg, autocast=False)
+    lf = training_loss(model, batch, cfg, autocast=False).detach()
     lb = training_loss(model, batch, cfg, autocast=True)
     lb.backward()
-    assert torch.isfinite(lb) and abs(float(lb) - float(lf)) < 0.05 * float(lf)
+    assert torch.isfinite(lb) and abs(lb.item() - lf.item()) < 0.05 * lf.item()
     assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in model.parameters())

@@ -110,8 +110,17 @@ class TransformerPredictor:
         if not self.compile_model:
             return forecast
         if self._compiled is None:
-            # freezing: weights become constants, prepacked for oneDNN (the batch-1 win on CPU)
-            self._compiled = torch.compile(forecast, options={"freezing": True})
+            compiled = torch.compile(forecast)
+
+            def call(*args: Any) -> torch.Tensor:
+                # freezing: the weights become constants prepacked for oneDNN (the batch-1 win on CPU);
+                # it applies when a graph is compiled, i.e. on the first call of each input shape.
+                import torch._inductor.config as inductor_config
+
+                with inductor_config.patch(freezing=True):
+                    return compiled(*args)
+
+            self._compiled = call
         return self._compiled
 
     def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
