@@ -3,4 +3,4 @@ model: lr
 kind: from-scratch
 options:
   window: 32        # (x, u) pairs per window; min(window, L - 1) at fit time
-  ridge: 0.0        # 0: np.linalg.lstsq (min-norm); > 0: ridge with an unpenalized intercept
+  ridge: auto       # auto: λ chosen on the validation split from RIDGE_GRID; 0: np.linalg.lstsq; > 0: fixed λ

@@ -6,6 +6,13 @@ also copes with the all-zero action columns of an autonomous system), or, with `
 the ridge solution ``(XᵀX + λI)⁻¹Xᵀy`` with an unpenalized intercept. For large training sets
 the Gram matrix is accumulated in float64 chunks instead of materializing X.
 
+``ridge="auto"`` (the default) picks λ on the *validation* split: 32 consecutive states are
+nearly collinear, so the unregularized solution has huge coefficients whose iterated rollout can
+explode (measured on cartpole-fixed-zero: rollout MSE 354 at 10 % of the data with λ = 0, 0.64
+with a small λ). The grid is ``λ = r · mean(diag XᵀX)`` for r in `RIDGE_GRID` (r = 0 included),
+each candidate scored by its rollout MSE on up to 256 validation windows. Without a validation
+set, ``auto`` is plain least squares.
+
 The window is ``w = min(window, L - 1)`` at fit time. A benchmark context shorter than ``w``
 is left-padded by repeating its first step (the system "was resting there"), documented in
 baselines/lr/README.md.
@@ -67,19 +74,23 @@ def rollout(step_fn: Any, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.nda
     return xs[:, w:]
 
 
+RIDGE_GRID = (0.0, 1e-9, 1e-7, 1e-5, 1e-3, 1e-1)
+
+
 class LinearRegression:
     """``lr``: closed-form least squares (optional ridge) on windows of ``window`` (x, u) pairs."""
 
     name = "lr"
     kind = "from-scratch"
 
-    def __init__(self, window: int = 32, ridge: float = 0.0, max_design_elems: int = 20_000_000) -> None:
+    def __init__(self, window: int = 32, ridge: float | str = "auto", max_design_elems: int = 20_000_000) -> None:
         if int(window) < 1:
             raise ValueError(f"lr: window must be >= 1, got {window}")
-        if ridge < 0:
-            raise ValueError(f"lr: ridge must be >= 0, got {ridge}")
+        if ridge != "auto" and (isinstance(ridge, str) or ridge < 0):
+            raise ValueError(f"lr: ridge must be 'auto' or a number >= 0, got {ridge!r}")
         self.window = int(window)
-        self.ridge = float(ridge)
+        self.ridge: float | str = ridge if ridge == "auto" else float(ridge)
+        self.ridge_selected: float | None = None
         self.max_design_elems = int(max_design_elems)
         self.w: int | None = None
         self.coef: np.ndarray | None = None  # [w·(d_x+d_u) + 1, d_x]
@@ -94,9 +105,11 @@ class LinearRegression:
         n, length, dx = train.x.shape
         p = w * (dx + train.d_u) + 1
         rows_per_chunk = max(1, self.max_design_elems // (p * (length - w)))
-        if self.ridge == 0.0 and n <= rows_per_chunk:
+        auto = self.ridge == "auto" and val is not None and len(val) > 0
+        if not auto and float(self.ridge if self.ridge != "auto" else 0.0) == 0.0 and n <= rows_per_chunk:
             feats, tgt = window_design(train.x.astype(np.float64), train.u.astype(np.float64), w)
             coef = np.linalg.lstsq(feats, tgt, rcond=None)[0]
+            self.ridge_selected = 0.0
         else:
             gram = np.zeros((p, p))
             rhs = np.zeros((p, dx))
@@ -108,13 +121,38 @@ class LinearRegression:
                 )
                 gram += feats.T @ feats
                 rhs += feats.T @ tgt
-            if self.ridge > 0:
-                reg = np.full(p, self.ridge)
+            if auto:
+                scale = float(np.mean(np.diag(gram)[:-1])) or 1.0
+                lams = [r * scale for r in RIDGE_GRID]
+            else:
+                lams = [float(self.ridge if self.ridge != "auto" else 0.0)]
+            best: tuple[float, float, np.ndarray] | None = None
+            for lam in lams:
+                reg = np.full(p, lam)
                 reg[-1] = 0.0  # the intercept is not shrunk
-                gram = gram + np.diag(reg)
-            coef = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+                cand = np.linalg.lstsq(gram + np.diag(reg), rhs, rcond=None)[0]
+                score = self._val_score(cand, w, val) if len(lams) > 1 else 0.0
+                if best is None or score < best[0]:
+                    best = (score, lam, cand)
+            assert best is not None
+            _, self.ridge_selected, coef = best
         self.w, self.coef, self.d_x, self.d_u = w, coef, dx, train.d_u
         self.n_params = int(coef.size)
+
+    def _val_score(self, coef: np.ndarray, w: int, val: TrajectorySet, max_windows: int = 256) -> float:
+        """Rollout MSE of candidate weights on validation windows (context w, the rest predicted)."""
+        v = val.subset(np.arange(min(len(val), max_windows)))
+        c = min(w, v.L - 1)
+        xc, uc, uf, xf = v.windows(c, v.L - c)
+
+        def step(xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
+            b = xw.shape[0]
+            return np.concatenate([xw.reshape(b, -1), uw.reshape(b, -1), np.ones((b, 1))], axis=1) @ coef
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            pred = rollout(step, xc.astype(np.float64), uc.astype(np.float64), uf.astype(np.float64), w)
+            err = float(np.mean(np.sum((pred - xf) ** 2, axis=-1)))
+        return err if np.isfinite(err) else float("inf")
 
     def _step(self, xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
         b = xw.shape[0]
