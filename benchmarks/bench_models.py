@@ -159,6 +159,19 @@ def main() -> None:
         model = DynTransformer(PRESETS[name]).eval()
         p50, p99 = latency(model, args.n)
         print(f"latency {name} batch-1 c=32 m=32, 1 thread, eager fp32: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
+        # What TransformerPredictor(jit_model=True) does: torch.jit.trace + freeze of the network.
+        from dynfm.models.foundation import SmallTransformer
+
+        holder = SmallTransformer(jit_model=True)
+        holder.model = model
+        holder.cfg = model.cfg
+        jx = np.random.default_rng(0).standard_normal((1, 32, 4)).astype(np.float32)
+        ju, juf = np.zeros((1, 32, 1), np.float32), np.zeros((1, 32, 1), np.float32)
+        p50, p99 = latency(model, args.n, fn=lambda h=holder, a=jx, b=ju, c=juf: h.predict(a, b, c))
+        print(
+            f"latency {name} batch-1 c=32 m=32, 1 thread, jit-frozen fp32 (whole predict() call): "
+            f"p50 {p50:.2f} ms  p99 {p99:.2f} ms"
+        )
         if args.compile:
             x, u, uf = torch.randn(1, 32, 4), torch.zeros(1, 32, 1), torch.zeros(1, 32, 1)
             # What TransformerPredictor(compile_model=True) does: inductor with frozen weights.

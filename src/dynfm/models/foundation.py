@@ -42,6 +42,16 @@ def _train_config_fields() -> set[str]:
     return {f.name for f in fields(TrainConfig)}
 
 
+class _ShapeCachedNet:
+    """Calls the predictor's traced network for the shape of the features it is given."""
+
+    def __init__(self, owner: TransformerPredictor) -> None:
+        self.owner = owner
+
+    def __call__(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.owner._jit_net(feats)(feats)
+
+
 class TransformerPredictor:
     """Shared predict path of the three transformer predictors."""
 
@@ -58,6 +68,7 @@ class TransformerPredictor:
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
+        jit_model: bool = False,
         train_kwargs: dict[str, Any] | None = None,
         out_dir: str | None = None,
         verbose: bool = False,
@@ -76,6 +87,10 @@ class TransformerPredictor:
         # torch.compile of the forward (inductor): ~20 s once, then the fastest batch-1 latency.
         self.compile_model = bool(compile_model)
         self._compiled: Any = None
+        # torch.jit.trace + freeze of the network per input shape (~1 s once): most of compile's
+        # batch-1 gain without inductor; fp32 only. Invalidated by fit (the weights change).
+        self.jit_model = bool(jit_model)
+        self._traced: dict[tuple[int, ...], Any] = {}
         self.train_kwargs = {**self.train_defaults, **(train_kwargs or {})}
         self.out_dir = out_dir
         self.verbose = verbose
@@ -87,6 +102,7 @@ class TransformerPredictor:
         from dynfm.training.trainer import TrainConfig
         from dynfm.training.trainer import train as run_training
 
+        self._traced.clear()  # traced copies hold the old weights as constants
         if len(train) == 0:
             return
         cfg = TrainConfig(**{**self.train_kwargs, "seed": int(seed)})
@@ -106,7 +122,26 @@ class TransformerPredictor:
         self._train(train, val, seed)
 
     # -------------------------------------------------------------- predict
+    def _jit_net(self, feats: torch.Tensor) -> Any:
+        key = tuple(feats.shape)
+        if key not in self._traced:
+            import warnings
+
+            # torch.jit is deprecated in favour of torch.compile, but it is still the fastest batch-1
+            # path on CPU that needs no 20 s inductor compile (benchmarks/bench_models.py compares).
+            with torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                traced = torch.jit.trace(self.model, (feats,), check_trace=False)
+                self._traced[key] = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
+        return self._traced[key]
+
     def _forecast_fn(self) -> Any:
+        if self.jit_model and self.predict_precision == "fp32":
+
+            def call(model: Any, x: torch.Tensor, u: torch.Tensor, uf: torch.Tensor) -> torch.Tensor:
+                return forecast(model, x, u, uf, net=_ShapeCachedNet(self))
+
+            return call
         if not self.compile_model:
             return forecast
         if self._compiled is None:
@@ -216,6 +251,7 @@ class FMFinetuned(TransformerPredictor):
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
+        jit_model: bool = False,
         out_dir: str | None = None,
         verbose: bool = False,
         **train_kwargs: Any,
@@ -229,6 +265,7 @@ class FMFinetuned(TransformerPredictor):
             device=device,
             predict_precision=predict_precision,
             compile_model=compile_model,
+            jit_model=jit_model,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,
@@ -269,6 +306,7 @@ class SmallTransformer(TransformerPredictor):
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
+        jit_model: bool = False,
         out_dir: str | None = None,
         verbose: bool = False,
         model_overrides: dict[str, Any] | None = None,
@@ -283,6 +321,7 @@ class SmallTransformer(TransformerPredictor):
             device=device,
             predict_precision=predict_precision,
             compile_model=compile_model,
+            jit_model=jit_model,
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,

@@ -24,6 +24,7 @@ Everything a caller needs is here: :class:`TransformerConfig`, the presets, :fun
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -287,13 +288,22 @@ def horizon_from_output(out: torch.Tensor, c: int, m: int) -> torch.Tensor:
 
 
 @torch.no_grad()
-def forecast(model: DynTransformer, x_ctx: torch.Tensor, u_ctx: torch.Tensor, u_future: torch.Tensor) -> torch.Tensor:
-    """Context ``x [B, c, d_x]``, ``u [B, c, d_u]`` and future actions ``[B, m, d_u]`` -> ``[B, m, d_x]``."""
+def forecast(
+    model: DynTransformer,
+    x_ctx: torch.Tensor,
+    u_ctx: torch.Tensor,
+    u_future: torch.Tensor,
+    net: Callable[[torch.Tensor], torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """Context ``x [B, c, d_x]``, ``u [B, c, d_u]`` and future actions ``[B, m, d_u]`` -> ``[B, m, d_x]``.
+
+    ``net`` replaces ``model``'s forward (a traced, frozen copy of it for batch-1 latency).
+    """
     b, c, dx = x_ctx.shape
     m = u_future.shape[1]
     x = torch.cat([x_ctx, x_ctx.new_zeros(b, m, dx)], dim=1)
     u = torch.cat([u_ctx, u_future], dim=1)
     win = build_features(x, u, c, model.cfg)
     feats = win.feats.to(next(model.parameters()).dtype)
-    pred = horizon_from_output(model(feats), c, m).float()
+    pred = horizon_from_output((net or model)(feats), c, m).float()
     return (pred * win.std[:, None] + win.mean[:, None])[..., :dx]
