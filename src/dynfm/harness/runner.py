@@ -116,6 +116,9 @@ class Cell:
         return f"{self.dataset.key} f={self.fraction:g} r={self.repeat}"
 
 
+SIM_EXTRA = ("f_support", "f_alpha", "d_x")  # simulator columns besides params (RKHS corpora)
+
+
 @dataclass
 class RunData:
     """What one run needs: the training subset, validation, the test inputs and (parent only) truth."""
@@ -130,6 +133,9 @@ class RunData:
     meta: dict[str, Any]
     x_std: list[float]
     dataset_sha256: str | None
+    # per-window columns a simulator needs besides ``params`` (the RKHS corpora's function arrays);
+    # handed only to ``needs_params`` reference models, like ``params``
+    sim_extra: dict[str, Any] | None = None
 
 
 def _load(spec: str, split: str, **kw: Any) -> Any:
@@ -238,6 +244,7 @@ class DataCache:
             u_future=np.ascontiguousarray(u_fut[:n]),
             x_future=np.ascontiguousarray(x_fut[:n]),
             params=list(test.params[:n]),
+            sim_extra={k: v[:n] for k, v in (getattr(test, "extra", {}) or {}).items() if k in SIM_EXTRA} or None,
             meta=dict(getattr(test, "meta", {}) or {}),
             x_std=list(x_std),
             dataset_sha256=manifest_sha256(test, d),
@@ -316,7 +323,13 @@ def fit_predict(
         for s in range(0, b_total, batch_size):
             e = min(b_total, s + batch_size)
             args = (data.x_ctx[s:e].copy(), data.u_ctx[s:e].copy(), data.u_future[s:e].copy())
-            pred = model.predict(*args, params=data.params[s:e]) if needs_params else model.predict(*args)
+            if needs_params and data.sim_extra:
+                extra = {k: v[s:e] for k, v in data.sim_extra.items()}
+                pred = model.predict(*args, params=data.params[s:e], extra=extra)
+            elif needs_params:
+                pred = model.predict(*args, params=data.params[s:e])
+            else:
+                pred = model.predict(*args)
             arr = np.asarray(pred)
             if arr.shape != (e - s, m, d_x):
                 raise metrics.PredictionError(
