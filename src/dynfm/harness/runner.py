@@ -425,7 +425,10 @@ def make_record(
             return rec
         rec.update(sc)
         w = protocol.example_window
-        if cell.repeat == 0 and 0 <= w < data.x_future.shape[0]:
+        # A window of a recording is the upstream lab's data: results (which get committed and
+        # published) never carry one. Generated datasets keep their example for the plots.
+        recorded = data.meta.get("source") == "recorded"
+        if cell.repeat == 0 and not recorded and 0 <= w < data.x_future.shape[0]:
             rec["example"] = {
                 "window": w,
                 "x_ctx": _round_list(data.x_ctx[w]),
