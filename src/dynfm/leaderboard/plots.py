@@ -123,7 +123,9 @@ def trajectory_plot(
     if models:
         ex = {m: r for m, r in ex.items() if m in models}
     if not ex:
-        raise ValueError(f"no stored example window for {dataset}: run with repeat 0 first")
+        raise ValueError(
+            f"no stored example window for {dataset} (recordings never store one; other datasets: run repeat 0)"
+        )
     windows = {r["example"]["window"] for r in ex.values()}
     ref = next(iter(ex.values()))["example"]
     ex = {m: r for m, r in ex.items() if r["example"]["window"] == ref["window"]}

@@ -1,0 +1,7 @@
+name: parrot
+kind: reference
+pretraining_data: null
+trained_on_eval_data: false
+n_params: null
+code: dynfm built-in `parrot`
+notes: ''
