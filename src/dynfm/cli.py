@@ -38,13 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         gp = groups.add_parser(name, help=help_text, description=help_text)
         sub = gp.add_subparsers(dest="command", metavar="SUBCOMMAND")
         for mod in modules:
-            try:
-                module = importlib.import_module(mod)
-            except ModuleNotFoundError as exc:  # a layer not installed in this build: its commands are absent
-                if exc.name != mod:
-                    raise
-                continue
-            module.register(sub)
+            importlib.import_module(mod).register(sub)
         gp.set_defaults(func=lambda args, gp=gp: (gp.print_help(), 1)[1])
     return parser
 
