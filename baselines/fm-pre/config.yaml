@@ -6,10 +6,10 @@ options: {}
 # How the weights in this folder were made (see README.md for the budget and the losses):
 pretraining:
   command: >-
-    dynfm train pretrain --dataset rkhs-pretrain --preset bench20k --model fm-3.4m
-    --out runs/fm-pre-v2 --steps 900 --batch-size 64 --lr 1e-3 --warmup-steps 60
-    --max-seconds 780 --ckpt-every 100 --val-every 100 --log-every 10 --precision auto
-    --threads 2 --seed 0 --release baselines/fm-pre --release-dtype bf16
-  steps: 900
-  tokens: 3686400
-  wall_seconds: 494
+    dynfm train pretrain --dataset rkhs-pretrain --model fm-3.4m --out runs/fm-pre-long
+    --steps 4500 --batch-size 64 --lr 1e-3 --warmup-steps 200 --max-seconds 4000
+    --ckpt-every 250 --val-every 250 --log-every 50 --precision auto --threads 1 --seed 0
+    --release baselines/fm-pre --release-dtype bf16
+  steps: 4500
+  tokens: 18432000
+  wall_seconds: 3542
