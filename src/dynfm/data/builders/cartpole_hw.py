@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from dynfm.data.builders import BuildContext, ShardData, ShardSpec, register_builder
-from dynfm.data.builders.recordings import build_recordings_shard, plan_recordings
+from dynfm.data.builders import register_builder
+from dynfm.data.builders.recordings import RecordingsBuilder
 from dynfm.data.registry import deep_merge
 from dynfm.data.trajectory import DataError
 
@@ -45,11 +45,8 @@ def _resolved(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 @register_builder("cartpole-hw")
-class CartPoleHWBuilder:
+class CartPoleHWBuilder(RecordingsBuilder):
     """Windows of the SensorsINI recordings, split by the upstream folders."""
 
-    def plan(self, cfg: dict[str, Any], ctx: BuildContext) -> list[ShardSpec]:
-        return plan_recordings(_resolved(cfg))
-
-    def build_shard(self, cfg: dict[str, Any], spec: ShardSpec, ctx: BuildContext) -> ShardData:
-        return build_recordings_shard(_resolved(cfg), spec, ctx)
+    def resolve(self, cfg: dict[str, Any]) -> dict[str, Any]:
+        return _resolved(cfg)

@@ -600,10 +600,16 @@ def build_recordings_shard(cfg: dict[str, Any], spec: ShardSpec, ctx: BuildConte
 
 @register_builder("recordings")
 class RecordingsBuilder:
-    """Generic recordings: the column map and processing come from the config's generator section."""
+    """Generic recordings: the column map and processing come from the config's generator section.
+
+    A rig's builder subclasses this and overrides `resolve` to fill in its defaults and split rule.
+    """
+
+    def resolve(self, cfg: dict[str, Any]) -> dict[str, Any]:
+        return cfg
 
     def plan(self, cfg: dict[str, Any], ctx: BuildContext) -> list[ShardSpec]:
-        return plan_recordings(cfg)
+        return plan_recordings(self.resolve(cfg))
 
     def build_shard(self, cfg: dict[str, Any], spec: ShardSpec, ctx: BuildContext) -> ShardData:
-        return build_recordings_shard(cfg, spec, ctx)
+        return build_recordings_shard(self.resolve(cfg), spec, ctx)
