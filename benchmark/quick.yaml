@@ -1,11 +1,11 @@
 # quick: the whole matrix on one CPU box in an hour or two. The full datasets and the paper's
-# fractions, but 3 repeats, the first 500 test windows, and wall-clock training budgets.
+# fractions, but 5 repeats, the first 500 test windows, and wall-clock training budgets.
 name: quick
-description: one CPU box, an hour or two; full datasets, 3 repeats, capped training time
+description: one CPU box, an hour or two; full datasets, 5 repeats, capped training time
 c: 32
 m: 32
 fractions: [0.02, 0.1, 1.0]
-repeats: 3
+repeats: 5
 zero_shot_repeats: 1
 seed: 0
 batch_size: 1024
@@ -21,4 +21,5 @@ budgets:
   fnn: {max_epochs: 30, max_seconds: 20}
   st: {max_seconds: 40}
   fm-ft: {max_seconds: 40}
+  fm-ft-control: {max_seconds: 40}
   "*": {}

@@ -11,7 +11,7 @@ import yaml
 
 from dynfm.cli import main
 from dynfm.harness.protocol import load_protocol
-from dynfm.harness.runner import DataCache
+from dynfm.harness.runner import Cell, DataCache
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -78,3 +78,30 @@ def test_cli_errors_name_the_problem(tiny_protocol: Path, tmp_path: Path, capsys
     bad.write_text("name: bad\nc: 32\n")
     rc = main(["bench", "run", "--model", "lr", "--protocol", str(bad), "--results-dir", str(tmp_path)])
     assert rc == 2 and "bad.yaml: field 'm': is required" in capsys.readouterr().err
+
+
+def test_ip02_fewshot_trains_on_one_run_and_tests_on_the_others(
+    tmp_path: Path, mirror_dir: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The few-shot protocol on the real IP02 recordings: lr sees the training run only."""
+    import dynfm
+
+    proto = load_protocol(REPO / "benchmark" / "ip02-fewshot.yaml")
+    d = proto.datasets[0]
+    cache = DataCache(progress=False)
+    data = cache.run_data(proto, Cell(d, 1.0, 0, 0), zero_shot=False)
+    train = dynfm.load_dataset(d.id, "fewshot-train", progress=False)
+    test = dynfm.load_dataset(d.id, "fewshot-test", progress=False)
+    assert np.array_equal(data.train.ids, train.ids) and data.x_future.shape[0] == len(test)
+    assert not set(train.ids) & set(test.ids)
+    results = tmp_path / "results"
+    for model in ("lr", "persistence"):
+        rc = main(["bench", "run", "--model", model, "--protocol", str(REPO / "benchmark" / "ip02-fewshot.yaml"),
+                   "--results-dir", str(results), "--no-progress"])
+        assert rc == 0, capsys.readouterr()
+    lr = [json.loads(x) for x in (results / "lr" / "results.jsonl").read_text().splitlines()]
+    assert len(lr) == proto.repeats and all(r["status"] == "ok" and r["n_test"] == len(test) for r in lr)
+    (pers,) = [json.loads(x) for x in (results / "persistence" / "results.jsonl").read_text().splitlines()]
+    assert pers["fraction"] == 0.0 and pers["n_test"] == len(test)
+    assert all("example" not in r for r in lr + [pers])  # recorded data: no stored windows
+    assert main(["leaderboard", "validate", str(results)]) == 0

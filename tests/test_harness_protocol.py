@@ -178,3 +178,33 @@ def test_submission_yaml_not_a_mapping(tmp_path: Path) -> None:
     (tmp_path / "submission.yaml").write_text("name: [\n")
     with pytest.raises(SubmissionError, match="invalid YAML"):
         load_submission(tmp_path)
+
+
+def test_custom_splits_parse_hash_and_errors() -> None:
+    raw = yaml.safe_load(protocol_yaml())
+    plain = parse_protocol(raw, "x")
+    assert all(not d.custom_splits for d in plain.datasets)
+    raw["datasets"][0]["splits"] = {}  # an empty mapping means the defaults: the hash is unchanged
+    assert parse_protocol(raw, "x").sha256 == plain.sha256
+    raw["datasets"][0].update(fractions=[1.0], splits={"train": "fewshot-train", "test": "fewshot-test"})
+    p = parse_protocol(raw, "x")
+    d = p.datasets[0]
+    assert (d.train_split, d.val_split, d.test_split) == ("fewshot-train", "val", "fewshot-test")
+    assert p.sha256 != plain.sha256
+    raw["datasets"][0]["fractions"] = [0.1, 1.0]
+    with pytest.raises(ProtocolError, match=r"datasets\[0\]\.fractions.*used whole"):
+        parse_protocol(raw, "f.yaml")
+    raw["datasets"][0]["fractions"] = [1.0]
+    raw["datasets"][0]["splits"] = {"trian": "a"}
+    with pytest.raises(ProtocolError, match=r"datasets\[0\]\.splits\.trian.*unknown role"):
+        parse_protocol(raw, "f.yaml")
+    raw["datasets"][0]["splits"] = {"test": "Bad Name"}
+    with pytest.raises(ProtocolError, match=r"datasets\[0\]\.splits\.test"):
+        parse_protocol(raw, "f.yaml")
+
+
+def test_ip02_fewshot_protocol_uses_the_fewshot_splits() -> None:
+    p = load_protocol(REPO / "benchmark" / "ip02-fewshot.yaml")
+    (d,) = p.datasets
+    assert d.id == "cartpole-ip02-hw@v1" and d.fractions == (1.0,)
+    assert (d.train_split, d.val_split, d.test_split) == ("fewshot-train", "fewshot-train", "fewshot-test")

@@ -1,4 +1,4 @@
-"""All eight built-ins through `dynfm.models.get` and the Predictor interface; spec resolution; configs."""
+"""All ten built-ins through `dynfm.models.get` and the Predictor interface; spec resolution; configs."""
 
 from __future__ import annotations
 
@@ -45,6 +45,8 @@ FAST = {
     "st": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre": {},
     "fm-ft": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "fm-pre-control": {},
+    "fm-ft-control": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "persistence": {},
     "parrot": {},
     "oracle": {},
@@ -55,7 +57,7 @@ FAST = {
 def test_every_builtin_runs_through_the_predictor_interface(name: str, small, tiny_ckpt: Path) -> None:
     train, val, test = small
     kw = dict(FAST[name])
-    if name in ("fm-pre", "fm-ft"):
+    if name.startswith("fm-"):
         kw["checkpoint"] = str(tiny_ckpt)
     model = models.get(name, **kw)
     assert isinstance(model, Predictor) and model.name == name
@@ -69,7 +71,7 @@ def test_every_builtin_runs_through_the_predictor_interface(name: str, small, ti
         return
     pred = model.predict(xc, uc, uf)
     assert pred.shape == xf.shape and pred.dtype == np.float32 and np.isfinite(pred).all()
-    if name in ("lr", "fnn", "st", "fm-pre", "fm-ft"):
+    if name in ("lr", "fnn", "st") or name.startswith("fm-"):
         assert model.n_params > 0
 
 
@@ -148,5 +150,6 @@ def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypa
     folder = REPO / "baselines" / name
     assert (folder / "README.md").is_file(), f"baselines/{name} needs a model card"
     monkeypatch.setenv("DYNFM_FM_PRE", str(tiny_ckpt))
+    monkeypatch.setenv("DYNFM_FM_PRE_CONTROL", str(tiny_ckpt))
     model = models.from_config(folder / "config.yaml")
     assert model.name == name

@@ -338,3 +338,26 @@ def test_bf16_autocast_training_step_matches_fp32(data) -> None:
     lb.backward()
     assert torch.isfinite(lb) and abs(lb.item() - lf.item()) < 0.05 * lf.item()
     assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in model.parameters())
+
+
+def test_cli_pretrain_init_from_continues_the_weights_and_records_the_lineage(tmp_path: Path, capsys) -> None:
+    from dynfm.cli import main
+    from dynfm.models.foundation import load_pretrained
+
+    base = ["train", "pretrain", "--synthetic", "32", "--model", "st-200k", "--batch-size", "4", "--precision", "fp32"]
+    assert main([*base, "--out", str(tmp_path / "a"), "--steps", "2", "--val-every", "2"]) == 0
+    stage1, _ = load_pretrained(tmp_path / "a")
+    # zero steps of stage 2 beyond the first: the weights it starts from are stage 1's exactly
+    args = [*base, "--init-from", str(tmp_path / "a"), "--steps", "1", "--lr", "1e-12", "--warmup-steps", "1"]
+    assert main([*args, "--out", str(tmp_path / "b"), "--val-every", "1"]) == 0
+    stage2, meta = load_pretrained(tmp_path / "b")
+    for k, v in stage1.state_dict().items():
+        torch.testing.assert_close(stage2.state_dict()[k], v, atol=1e-6, rtol=0)
+    info = meta["info"]
+    assert info["init_from"] == str(tmp_path / "a") and info["init_from_info"]["steps"] == 2
+    assert info["init_from_info"]["cpu_seconds"] > 0 and info["cpu_seconds"] > 0
+    capsys.readouterr()
+    # a different architecture is refused with a message naming the option
+    other = [*base[:5], "fm-3.4m", *base[6:]]
+    assert main([*other, "--init-from", str(tmp_path / "a"), "--out", str(tmp_path / "c")]) == 2
+    assert "--init-from" in capsys.readouterr().err

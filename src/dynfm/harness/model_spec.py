@@ -43,11 +43,18 @@ BUILTIN_KINDS = {
     "st": "from-scratch",
     "fm-pre": "zero-shot",
     "fm-ft": "fine-tuned",
+    "fm-pre-control": "zero-shot",
+    "fm-ft-control": "fine-tuned",
     "persistence": "reference",
     "parrot": "reference",
     "oracle": "reference",
 }
-BUILTIN_PRETRAINING = {"fm-pre": ["rkhs-pretrain"], "fm-ft": ["rkhs-pretrain"]}
+BUILTIN_PRETRAINING = {
+    "fm-pre": ["rkhs-pretrain"],
+    "fm-ft": ["rkhs-pretrain"],
+    "fm-pre-control": ["rkhs-pretrain", "rkhs-control"],
+    "fm-ft-control": ["rkhs-pretrain", "rkhs-control"],
+}
 
 
 @dataclass

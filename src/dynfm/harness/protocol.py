@@ -25,6 +25,10 @@ File format (every field is checked; an error names the file and the field)::
         preset: small             # optional build preset of the dataset
         fractions: [0.02, 1.0]    # optional override; [] = zero-shot models only
         max_test_windows: 500     # optional: the first N test windows only
+        splits: {train: fewshot-train, val: fewshot-train, test: fewshot-test}
+                                  # optional: which manifest splits play train / val / test
+                                  # (default train / val / test); a custom train split is used
+                                  # whole, so its fractions must be [1.0]
     budgets:                      # per model name: kwargs passed to the model's constructor
       fnn: {max_epochs: 5, max_seconds: 30}
       "*": {}                     # any other model
@@ -60,7 +64,9 @@ TOP_FIELDS = {
     "datasets",
     "budgets",
 }
-DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows"}
+DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows", "splits"}
+SPLIT_ROLES = ("train", "val", "test")
+SPLIT_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 TIMEOUT_FIELDS = {"fit_s", "predict_s"}
 
 
@@ -76,6 +82,13 @@ class DatasetEntry:
     preset: str | None
     fractions: tuple[float, ...]
     max_test_windows: int | None
+    train_split: str = "train"
+    val_split: str = "val"
+    test_split: str = "test"
+
+    @property
+    def custom_splits(self) -> bool:
+        return (self.train_split, self.val_split, self.test_split) != SPLIT_ROLES
 
     @property
     def key(self) -> str:
@@ -166,6 +179,37 @@ def _fractions(v: Any, where: str, key: str, *, allow_empty: bool) -> tuple[floa
     return tuple(sorted(out))
 
 
+def _splits(v: Any, where: str, key: str) -> tuple[str, str, str]:
+    """``{train: A, val: B, test: C}`` (any subset of the roles) → the split name of each role."""
+    if v is None:
+        return SPLIT_ROLES
+    if not isinstance(v, dict):
+        raise _err(where, key, f"must be a mapping {{train: NAME, val: NAME, test: NAME}}, got {v!r}")
+    bad = sorted(set(v) - set(SPLIT_ROLES))
+    if bad:
+        raise _err(where, f"{key}.{bad[0]}", f"unknown role (allowed: {', '.join(SPLIT_ROLES)})")
+    out = []
+    for role in SPLIT_ROLES:
+        name = v.get(role, role)
+        if not isinstance(name, str) or not SPLIT_RE.match(name):
+            raise _err(where, f"{key}.{role}", f"must be a split name of the dataset's manifest, got {name!r}")
+        out.append(name)
+    return out[0], out[1], out[2]
+
+
+def _canonical_entry(d: DatasetEntry) -> dict[str, Any]:
+    """What of a dataset entry is hashed. Default splits add nothing, so older protocols keep their hash."""
+    out: dict[str, Any] = {
+        "id": d.id,
+        "preset": d.preset,
+        "fractions": list(d.fractions),
+        "max_test_windows": d.max_test_windows,
+    }
+    if d.custom_splits:
+        out["splits"] = {"train": d.train_split, "val": d.val_split, "test": d.test_split}
+    return out
+
+
 def parse_protocol(raw: Any, where: str) -> Protocol:
     """Validate a protocol mapping (as read from YAML) and compute its hash."""
     if not isinstance(raw, dict):
@@ -221,7 +265,24 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         mtw = d.get("max_test_windows")
         if mtw is not None:
             mtw = _int(d, "max_test_windows", where + f" {fld}", minimum=1)
-        datasets.append(DatasetEntry(id=did, preset=preset, fractions=fr, max_test_windows=mtw))
+        roles = _splits(d.get("splits"), where, f"{fld}.splits")
+        if roles[0] != "train" and fr not in ((), (1.0,)):
+            raise _err(
+                where,
+                f"{fld}.fractions",
+                f"a custom train split ({roles[0]!r}) is used whole: fractions must be [1.0] or [], got {list(fr)}",
+            )
+        datasets.append(
+            DatasetEntry(
+                id=did,
+                preset=preset,
+                fractions=fr,
+                max_test_windows=mtw,
+                train_split=roles[0],
+                val_split=roles[1],
+                test_split=roles[2],
+            )
+        )
     keys = [d.key for d in datasets]
     if len(set(keys)) != len(keys):
         raise _err(where, "datasets", f"lists a dataset twice: {keys}")
@@ -244,10 +305,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         "batch_size": batch,
         "example_window": example,
         "timeouts": {"fit_s": fit_s, "predict_s": pred_s},
-        "datasets": [
-            {"id": d.id, "preset": d.preset, "fractions": list(d.fractions), "max_test_windows": d.max_test_windows}
-            for d in datasets
-        ],
+        "datasets": [_canonical_entry(d) for d in datasets],
         "budgets": budgets,
     }
     digest = hashlib.sha256(json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()).hexdigest()

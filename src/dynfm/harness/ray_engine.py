@@ -138,6 +138,6 @@ def run_ray(
 
 def _sha_for(cache: DataCache, d: DatasetEntry) -> str | None:
     try:
-        return manifest_sha256(cache.split(d, "test"), d)
+        return manifest_sha256(cache.split(d, d.test_split), d)
     except Exception:  # noqa: BLE001
         return None

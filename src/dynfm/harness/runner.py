@@ -207,6 +207,10 @@ class DataCache:
         and the manifest are read once per dataset instead of once per run (resolving a recorded
         dataset's definition alone can take a second). A test checks the two agree.
         """
+        if d.train_split != "train":  # a custom train split (e.g. few-shot) is used whole
+            ts = self.split(d, d.train_split).subset(list(range(len(self.split(d, d.train_split)))))
+            ts.meta.update(split=d.train_split, fraction=1.0, repeat=int(repeat))
+            return ts
         if self.loader is not _load:
             return self.loader(d.id, "train", fraction=fraction, repeat=repeat, **self._kw(d))
         try:
@@ -222,7 +226,7 @@ class DataCache:
 
     def run_data(self, protocol: Protocol, cell: Cell, *, zero_shot: bool) -> RunData:
         d = cell.dataset
-        test = self.split(d, "test")
+        test = self.split(d, d.test_split)
         if zero_shot or cell.fraction == 0:
             # empty sets that keep the stats and the card: a test-only dataset has no val split
             train = test.subset([])
@@ -231,7 +235,7 @@ class DataCache:
             val_fit.meta["split"] = "val"
         else:
             train = self.train_subset(d, cell.fraction, cell.repeat)
-            val_fit = self.split(d, "val")
+            val_fit = self.split(d, d.val_split)
         x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
         n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
         stats = getattr(test, "stats", None) or {}
@@ -672,9 +676,9 @@ def run_benchmark(
         cache = DataCache(loader or _load, progress=progress)
         # load (and build where missing) every test and validation split before the bar starts
         for c in pending:  # a missing fraction or repeat in a manifest is an error now, not mid-matrix
-            cache.split(c.dataset, "test")
+            cache.split(c.dataset, c.dataset.test_split)
             if c.fraction > 0:
-                cache.split(c.dataset, "val")
+                cache.split(c.dataset, c.dataset.val_split)
                 cache.train_subset(c.dataset, c.fraction, c.repeat)
         # records of this protocol computed on another build of a dataset must not be mixed in
         entries = {(d.id, d.preset): d for d in protocol.datasets}
@@ -682,7 +686,7 @@ def run_benchmark(
             d = entries.get((r.get("dataset"), r.get("preset")))
             if r.get("protocol") != protocol.name or d is None or not r.get("dataset_sha256"):
                 continue
-            current = manifest_sha256(cache.split(d, "test"), d)
+            current = manifest_sha256(cache.split(d, d.test_split), d)
             if current and r["dataset_sha256"] != current:
                 raise ValueError(
                     f"{rf.path}: line {i} was computed on {d.key} with manifest sha256 {r['dataset_sha256']}, "

@@ -28,6 +28,8 @@ PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e
 FIXED_COLORS = {
     "fm-ft": "#d62728",
     "fm-pre": "#ff7f0e",
+    "fm-ft-control": "#9467bd",
+    "fm-pre-control": "#bcbd22",
     "lr": "#7f7f7f",
     "fnn": "#1f77b4",
     "st": "#2ca02c",
@@ -35,7 +37,15 @@ FIXED_COLORS = {
     "parrot": "#e377c2",
     "oracle": "#9e9e9e",
 }
-LABELS = {"fm-ft": "Ft", "fm-pre": "Pre", "lr": "LR", "fnn": "FNN", "st": "ST"}
+LABELS = {
+    "fm-ft": "Ft",
+    "fm-pre": "Pre",
+    "fm-ft-control": "Ft-ctl",
+    "fm-pre-control": "Pre-ctl",
+    "lr": "LR",
+    "fnn": "FNN",
+    "st": "ST",
+}
 DPI = 90
 
 

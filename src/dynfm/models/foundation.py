@@ -7,6 +7,9 @@ forward pass over ``{(x, u)_0..c-1, (0, u)_c..c+m-1}``); they differ in where th
 * ``fm-ft`` loads the same checkpoint, then ``fit`` fine-tunes it on the task's training subset
   (lower learning rate, few epochs, Gaussian state noise, early stopping on validation).
 * ``st`` is the paper's small transformer (``st-200k``) trained from scratch by ``fit``.
+* ``fm-pre-control`` and ``fm-ft-control`` are the same two with the weights of
+  ``baselines/fm-pre-control/`` (pretraining continued on ``rkhs-control``, whose vector fields
+  take an input u) — beyond the paper, to ask whether controlled pretraining data helps.
 
 A missing checkpoint is an error that says how to make one — never silently random weights.
 """
@@ -26,14 +29,23 @@ from dynfm.models.base import check_predict_inputs
 from dynfm.models.transformer import DynTransformer, TransformerConfig, forecast, preset
 
 FM_PRE_ENV = "DYNFM_FM_PRE"
+# released pretrained weights -> the environment variable that points elsewhere
+RELEASE_ENV = {"fm-pre": FM_PRE_ENV, "fm-pre-control": "DYNFM_FM_PRE_CONTROL"}
+
+
+def default_checkpoint_dir(release: str = "fm-pre") -> Path:
+    """Where a released model's weights are: ``$DYNFM_FM_PRE[_CONTROL]``, else ``baselines/<release>``."""
+    if release not in RELEASE_ENV:
+        raise KeyError(f"unknown released checkpoint {release!r}; known: {', '.join(RELEASE_ENV)}")
+    env = os.environ.get(RELEASE_ENV[release])
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3] / "baselines" / release
 
 
 def default_fm_pre_dir() -> Path:
     """Where ``fm-pre`` looks for its weights: ``$DYNFM_FM_PRE``, else the checkout's ``baselines/fm-pre``."""
-    env = os.environ.get(FM_PRE_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[3] / "baselines" / "fm-pre"
+    return default_checkpoint_dir("fm-pre")
 
 
 def _train_config_fields() -> set[str]:
@@ -185,18 +197,21 @@ class TransformerPredictor:
         return out
 
 
-def load_pretrained(checkpoint: str | os.PathLike | None = None) -> tuple[DynTransformer, dict[str, Any]]:
-    """The released ``fm-pre`` model; a clear error if its folder or files are missing or bad."""
+def load_pretrained(
+    checkpoint: str | os.PathLike | None = None, release: str = "fm-pre"
+) -> tuple[DynTransformer, dict[str, Any]]:
+    """A released pretrained model (default ``fm-pre``); a clear error if its files are missing or bad."""
     from dynfm.training import checkpoint as ckpt
 
-    folder = Path(checkpoint) if checkpoint is not None else default_fm_pre_dir()
+    folder = Path(checkpoint) if checkpoint is not None else default_checkpoint_dir(release)
     if folder.is_file():  # a path to model.safetensors: its folder holds config.json
         folder = folder.parent
     if not (folder / ckpt.CONFIG_FILE).is_file() or not (folder / ckpt.MODEL_FILE).is_file():
         raise FileNotFoundError(
-            f"fm-pre: no pretrained checkpoint in {folder} (expected {ckpt.MODEL_FILE} and {ckpt.CONFIG_FILE}). "
-            f"Create one with `dynfm train pretrain --out {folder}`, or point checkpoint= / ${FM_PRE_ENV} at "
-            "a folder that has them; fm-pre never runs with random weights."
+            f"{release}: no pretrained checkpoint in {folder} (expected {ckpt.MODEL_FILE} and {ckpt.CONFIG_FILE}). "
+            f"Create one with `dynfm train pretrain --out {folder}`, or point checkpoint= / "
+            f"${RELEASE_ENV.get(release, FM_PRE_ENV)} at a folder that has them; {release} never runs with "
+            "random weights."
         )
     meta = ckpt.read_config(folder)
     cfg = TransformerConfig.from_dict(meta.get("model_config") or {})
@@ -212,9 +227,10 @@ class FMPretrained(TransformerPredictor):
     kind = "zero-shot"
     zero_shot = True
     pretraining_data = ["rkhs-pretrain"]
+    release = "fm-pre"  # which baselines/<release>/ holds the weights
 
     def __init__(self, checkpoint: str | None = None, **kw: Any) -> None:
-        model, meta = load_pretrained(checkpoint)
+        model, meta = load_pretrained(checkpoint, self.release)
         self.checkpoint_info = meta.get("info", {})
         super().__init__(model, **kw)
 
@@ -228,6 +244,7 @@ class FMFinetuned(TransformerPredictor):
     name = "fm-ft"
     kind = "fine-tuned"
     pretraining_data = ["rkhs-pretrain"]
+    release = "fm-pre"
     train_defaults = {
         "lr": 1e-4,
         "epochs": 10.0,
@@ -256,7 +273,7 @@ class FMFinetuned(TransformerPredictor):
         verbose: bool = False,
         **train_kwargs: Any,
     ) -> None:
-        model, meta = load_pretrained(checkpoint)
+        model, meta = load_pretrained(checkpoint, self.release)
         self.checkpoint_info = meta.get("info", {})
         self._pretrained = {k: v.detach().clone() for k, v in model.state_dict().items()}
         super().__init__(
@@ -275,6 +292,22 @@ class FMFinetuned(TransformerPredictor):
         """Every fit starts again from the pretrained weights, so repeats are independent."""
         self.model.load_state_dict(self._pretrained)
         self._train(train, val, seed)
+
+
+class FMPretrainedControl(FMPretrained):
+    """``fm-pre-control``: pretraining continued on ``rkhs-control`` (inputs u ≠ 0), zero-shot."""
+
+    name = "fm-pre-control"
+    pretraining_data = ["rkhs-pretrain", "rkhs-control"]
+    release = "fm-pre-control"
+
+
+class FMFinetunedControl(FMFinetuned):
+    """``fm-ft-control``: ``fm-pre-control`` fine-tuned on the task, exactly as ``fm-ft`` is."""
+
+    name = "fm-ft-control"
+    pretraining_data = ["rkhs-pretrain", "rkhs-control"]
+    release = "fm-pre-control"
 
 
 class SmallTransformer(TransformerPredictor):

@@ -1,6 +1,6 @@
 """Built-in models by name, and ``--model SPEC`` resolution (DESIGN.md, "Model interface").
 
-``get(name, **kw)`` builds one of the eight built-ins; every one has ``n_params`` (0 for the
+``get(name, **kw)`` builds one of the ten built-ins; every one has ``n_params`` (0 for the
 references, the fitted size for ``lr``/``fnn`` once fitted). ``resolve_factory(spec)`` turns a
 ``--model`` spec — a built-in name, ``path/to/model.py:ClassName``, ``package.module:ClassName``
 or an entry point of group ``dynfm.models`` — into a checked `ResolvedModel` (factory, default
@@ -25,13 +25,15 @@ from typing import Any
 
 import yaml
 
-# name -> (module, class). The harness's BUILTINS tuple lists the same eight names.
+# name -> (module, class). The harness's BUILTINS tuple lists the same names.
 BUILTINS: dict[str, tuple[str, str]] = {
     "lr": ("dynfm.models.linear", "LinearRegression"),
     "fnn": ("dynfm.models.fnn", "FNN"),
     "st": ("dynfm.models.foundation", "SmallTransformer"),
     "fm-pre": ("dynfm.models.foundation", "FMPretrained"),
     "fm-ft": ("dynfm.models.foundation", "FMFinetuned"),
+    "fm-pre-control": ("dynfm.models.foundation", "FMPretrainedControl"),
+    "fm-ft-control": ("dynfm.models.foundation", "FMFinetunedControl"),
     "persistence": ("dynfm.models.reference", "Persistence"),
     "parrot": ("dynfm.models.reference", "Parrot"),
     "oracle": ("dynfm.models.reference", "Oracle"),

@@ -86,6 +86,13 @@ def register(subparsers: Any) -> None:
     pre.add_argument("--augment-scale", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--augment-shift", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--no-augment", action="store_true")
+    pre.add_argument(
+        "--init-from",
+        default=None,
+        metavar="DIR",
+        help="continue pretraining from the weights in DIR (model.safetensors + config.json) with a fresh "
+        "optimizer and schedule; the run's card records DIR's budget. A rerun resumes --out first.",
+    )
     pre.set_defaults(func=run_pretrain)
 
     ft = subparsers.add_parser(
@@ -175,6 +182,7 @@ def _run(
                     "steps": res.steps,
                     "tokens": res.tokens,
                     "wall_seconds": round(res.wall_seconds, 1),
+                    "cpu_seconds": round(res.cpu_seconds, 1),
                     "train_loss": res.train_loss,
                     "best_val": res.best_val,
                     "out": str(out),
@@ -212,6 +220,37 @@ def run_pretrain(args: argparse.Namespace) -> int:
     train_set = _load(args, "train")
     val_set = _load(args, "val")
     model = DynTransformer(preset(args.model))
+    lineage: dict[str, Any] = {}
+    if args.init_from:
+        from dynfm.models.foundation import load_pretrained
+
+        init, meta = load_pretrained(args.init_from)
+        if init.cfg.to_dict() != model.cfg.to_dict():
+            raise ValueError(
+                f"--init-from {args.init_from}: its model config is not the {args.model} preset; "
+                f"pass --model to match it"
+            )
+        model.load_state_dict(init.state_dict())
+        prior = meta.get("info", {})
+        lineage = {
+            "init_from": str(args.init_from),
+            "init_from_info": {
+                k: prior.get(k)
+                for k in (
+                    "dataset",
+                    "steps",
+                    "tokens",
+                    "wall_seconds",
+                    "cpu_seconds",
+                    "command",
+                    "threads",
+                    "best_val",
+                    "init_from",
+                    "init_from_info",
+                )
+                if k in prior
+            },
+        }
     info = {
         "mode": "pretrain",
         "preset": args.model,
@@ -221,6 +260,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
         "n_val": len(val_set),
         "n_params": model.n_params,
         "data_seconds": round(time.time() - t0, 1),
+        **lineage,
     }
     return _run(args, model, train_set, val_set, DEFAULTS_PRETRAIN, info)
 

@@ -127,6 +127,7 @@ class TrainResult:
     stopped_early: bool
     history: list[dict[str, Any]] = field(default_factory=list)
     out_dir: str | None = None
+    cpu_seconds: float = 0.0  # process CPU time over all threads (core-seconds), summed over resumes
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -405,6 +406,7 @@ def train(
         "step": 0,
         "tokens": 0,
         "elapsed_s": 0.0,
+        "cpu_s": 0.0,
         "best_val": None,
         "best_step": None,
         "bad_evals": 0,
@@ -444,13 +446,15 @@ def train(
         net = torch.nn.parallel.DistributedDataParallel(model)
     model.train()
     t_start = time.perf_counter() - float(state["elapsed_s"])
+    c_start = time.process_time() - float(state.get("cpu_s", 0.0))
     tokens_per_step = cfg.batch_size * min(cfg.seq_len, data.length)
 
     def save(step: int) -> None:
         if ck_root is None:
             return
         if rank == 0:
-            ts = {"train_config": cfg.to_dict(), "state": {**state, "elapsed_s": time.perf_counter() - t_start}}
+            now = {"elapsed_s": time.perf_counter() - t_start, "cpu_s": time.process_time() - c_start}
+            ts = {"train_config": cfg.to_dict(), "state": {**state, **now}}
             ckpt.save_checkpoint(
                 ck_root,
                 step,
@@ -496,6 +500,7 @@ def train(
                 "train_loss": mean,
                 "tokens": state["tokens"],
                 "elapsed_s": round(elapsed, 3),
+                "cpu_s": round(time.process_time() - c_start, 3),
                 "tokens_per_s": round(state["tokens"] / max(elapsed, 1e-9), 1),
             }
             state["history"].append(row)
@@ -533,6 +538,7 @@ def train(
     if cfg.restore_best and best_state is not None:
         model.load_state_dict(best_state)
     wall = time.perf_counter() - t_start
+    cpu = time.process_time() - c_start
     losses = [r["train_loss"] for r in state["history"] if "train_loss" in r]
     result = TrainResult(
         steps=int(state["step"]),
@@ -544,6 +550,7 @@ def train(
         stopped_early=bool(state["stopped_early"]),
         history=list(state["history"]),
         out_dir=str(out) if out is not None else None,
+        cpu_seconds=cpu,
     )
     if out is not None and rank == 0:
         meta = {
@@ -551,6 +558,7 @@ def train(
             "steps": result.steps,
             "tokens": result.tokens,
             "wall_seconds": round(wall, 1),
+            "cpu_seconds": round(cpu, 1),
             "final_train_loss": result.train_loss,
             "best_val": result.best_val,
             "best_step": result.best_step,
