@@ -140,7 +140,16 @@ def verdicts(entries: list[Entry]) -> dict[str, str]:
 
 def test_claims_hold_on_paper_like_results() -> None:
     v = verdicts(paper_like())
-    assert v == {"F1": "holds", "F2": "holds", "F3": "holds", "F4": "holds", "F5": "holds", "F6": "holds"}, v
+    assert v == {
+        "F1": "holds",
+        "F2": "holds",
+        "F3": "holds",
+        "F4": "holds",
+        "F5": "holds",
+        "F6": "holds",
+        "X1": "not measured",
+        "X2": "not measured",
+    }, v
 
 
 def test_claims_fail_when_the_numbers_say_so() -> None:
@@ -174,3 +183,50 @@ def test_claims_not_measured_without_the_models() -> None:
     assert set(verdicts(es).values()) == {"not measured"}
     es = [e for e in paper_like() if e.model != "st"]
     assert verdicts(es)["F6"] == "not measured"
+
+
+def with_control(pre_ctl: float, ft_ctl_scale: float) -> list[Entry]:
+    es = paper_like()
+    es.append(_e("fm-pre-control", HW, 0.0, pre_ctl, pre_ctl, pre_ctl, "zero-shot"))
+    es.append(_e("fm-pre-control", FIX, 0.0, 14.0, 14.0, 14.0, "zero-shot"))
+    for f, s in ((0.02, 10.0), (0.1, 3.0), (1.0, 1.0)):
+        es.append(_e("fm-ft-control", HW, f, ft_ctl_scale * s, 0.4 * s, 2 * s, "fine-tuned"))
+    return es
+
+
+def test_control_claims_compare_the_two_pretraining_corpora() -> None:
+    v = verdicts(with_control(pre_ctl=50.0, ft_ctl_scale=0.5))  # both better than fm-pre / fm-ft (500, 10)
+    assert v["X1"] == "holds" and v["X2"] == "holds"
+    v = verdicts(with_control(pre_ctl=600.0, ft_ctl_scale=1.5))  # both worse
+    assert v["X1"] == "fails" and v["X2"] == "fails"
+    ev = {c.id: c.evidence for c in claims.evaluate(with_control(600.0, 1.5), "p")}
+    assert "cartpole-hw 0 %: fm-pre-control 600 vs fm-pre 500" in ev["X1"]
+
+
+def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> None:
+    from dynfm.leaderboard import front_page
+
+    es = [*with_control(50.0, 0.5), _e("oracle", FIX, 0.0, 1e-6, 1e-6, 1e-6, "reference")]
+    for e in es:
+        e.protocol = "quick"
+    tables._skill_and_rank(es)
+    block = front_page.render(es, tables.overall(es), [{"protocol": "quick", "status": "ok", "host": "cpu X"}], {})
+    head = block.split("\n")
+    assert head[0] == "**Protocol `quick`**" and "1 runs on cpu X." in block
+    table = [ln for ln in head if ln.startswith("| `")]
+    assert table[0].startswith("| `fm-ft-control` | fine-tuned |  |  | 5 [4, 20] |")  # ranked first, HW only
+    ft = next(ln for ln in table if ln.startswith("| `fm-ft` "))
+    assert ft.startswith("| `fm-ft` | fine-tuned | 10 [9, 12] | 1 [0.9, 1.2] |")  # 2 % and 100 %
+    pre = next(ln for ln in table if ln.startswith("| `fm-pre` "))
+    assert pre.count("15 [15, 15]") == 2  # a zero-shot score stands under both fractions
+    assert table[-1].startswith("| `oracle` | reference")  # references after the ranked models
+    assert "| X1 |" in block and "**holds**" in block
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# title\n\nintro\n{front_page.BEGIN}\nSTALE-BLOCK\n{front_page.END}\n\n## more\n")
+    assert front_page.update_readme(readme, block)
+    text = readme.read_text()
+    assert text.startswith("# title\n\nintro\n") and text.endswith("\n## more\n") and "STALE-BLOCK" not in text
+    assert not front_page.update_readme(readme, block)  # the same results: the file is left alone
+    (tmp_path / "bare.md").write_text("# no markers\n")
+    with pytest.raises(ValueError, match="bare.md: no results block"):
+        front_page.update_readme(tmp_path / "bare.md", block)

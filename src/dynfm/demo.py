@@ -4,7 +4,8 @@
    upstream) and prints each one's summary;
 2. runs the smoke protocol live for four models that need no long training (persistence, lr,
    parrot and the shipped fm-pre checkpoint), into ``runs/demo/`` (a rerun resumes);
-3. rebuilds the leaderboard (``leaderboard/``) from the committed results.
+3. rebuilds the leaderboard (``leaderboard/``) and the README's results block from the
+   committed results.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def step_leaderboard() -> None:
 
     print("== 3. leaderboard, rebuilt from leaderboard/results/ ==")
     rc = cli(["leaderboard", "build", "--results-dir", str(REPO / "leaderboard" / "results"),
-              "--out", str(REPO / "leaderboard")])
+              "--out", str(REPO / "leaderboard"), "--readme", str(REPO / "README.md")])
     if rc != 0:
         raise SystemExit(f"demo: leaderboard build failed with exit code {rc}")
     print(f"  open {REPO / 'leaderboard' / 'index.html'}")

@@ -15,6 +15,14 @@ Where the paper's wording is qualitative, the test is stated in the table:
   the FNN at the smallest fraction ("not competitive");
 * "the best ST run can beat Ft at 100 % on hardware, while Ft's median stays better": on the
   hardware cart-pole at fraction 1, min(ST) < min(Ft) and median(Ft) < median(ST).
+
+Two questions beyond the paper, about ``fm-pre-control`` (pretraining continued on fields with
+an input) against ``fm-pre`` (the same budget on autonomous fields):
+
+* X1 "controlled pretraining helps zero-shot where actions matter": median(Pre-control) <
+  median(Pre) on every dataset with inputs;
+* X2 "... and after fine-tuning": median(Ft-control) < median(Ft) at the smallest fraction of
+  every dataset with inputs.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from dataclasses import dataclass
 from dynfm.leaderboard.tables import Entry, fmt, pct
 
 FT, PRE, LR, FNN, ST = "fm-ft", "fm-pre", "lr", "fnn", "st"
+FT_CTL, PRE_CTL = "fm-ft-control", "fm-pre-control"
 FIXED = "cartpole-fixed-zero"
 WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
 HW_CARTPOLE = "cartpole-hw"
@@ -204,4 +213,37 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
             ev,
         )
     )
+    out.append(_control_claim(v, "X1", PRE_CTL, PRE, smallest=False))
+    out.append(_control_claim(v, "X2", FT_CTL, FT, smallest=True))
     return out
+
+
+def _control_claim(v: _View, cid: str, ctl: str, base: str, *, smallest: bool) -> Claim:
+    """``ctl`` (pretrained with inputs) against ``base`` (u ≡ 0) on every dataset with inputs."""
+    checks, worse, notes = 0, [], []
+    for ds in WITH_ACTIONS:
+        fr = v.fracs(ds)
+        f = (fr[0] if fr else None) if smallest else 0.0
+        if f is None:
+            continue
+        a, b = v.one(ctl, ds, f), v.one(base, ds, f)
+        if a is None or b is None:
+            continue
+        checks += 1
+        notes.append(f"{ds} {pct(f)}: {ctl} {fmt(a.median)} vs {base} {fmt(b.median)}")
+        if a.median >= b.median:
+            worse.append(ds)
+    where = "at the smallest fraction" if smallest else "zero-shot"
+    if not checks:
+        verdict, ev = NOT_MEASURED, f"needs {ctl} and {base} on a dataset with inputs"
+    else:
+        verdict = FAILS if worse else HOLDS
+        ev = "; ".join(notes) + (f" — not better on {', '.join(worse)}" if worse else "")
+    what = "fine-tuned" if smallest else "zero-shot"
+    return Claim(
+        cid,
+        f"(beyond the paper) Pretraining on fields with an input helps {what} where actions matter.",
+        f"median({ctl}) < median({base}) {where}, each dataset with inputs",
+        verdict,
+        ev,
+    )

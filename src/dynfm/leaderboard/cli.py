@@ -19,9 +19,9 @@ from typing import Any
 from dynfm import __version__
 from dynfm.harness.protocol import Protocol, load_protocol
 from dynfm.leaderboard import claims as claims_mod
+from dynfm.leaderboard import front_page, tables
 from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import plots as plots_mod
-from dynfm.leaderboard import tables
 from dynfm.leaderboard.validate import Report, find_submissions, validate_folder
 
 PROTOCOL_ORDER = ("paper", "quick", "smoke")
@@ -85,6 +85,7 @@ def build_leaderboard(
     make_plots: bool = True,
     protocol_loader: Callable[[str], Protocol] = load_protocol,
     current_sha: Callable[[str, str | None], str | None] | None = None,
+    readme: str | Path | None = None,
 ) -> BuildResult:
     """Validate, aggregate and render; see the module docstring for what is written."""
     out = Path(out_dir)
@@ -269,6 +270,10 @@ def build_leaderboard(
         footer=f"Built with dynfm {__version__} by dynfm leaderboard build.",
     )
     res.written.append(_write_atomic(out / "index.html", page))
+    if readme is not None:
+        protos = {k: v for r in res.valid for k, v in r.protocols.items()}
+        if front_page.update_readme(readme, front_page.render(entries, standings, all_records, protos)):
+            res.written.append(Path(readme))
     return res
 
 
@@ -285,7 +290,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    res = build_leaderboard(args.results_dir, args.out, protocols=args.protocol, make_plots=not args.no_plots)
+    res = build_leaderboard(
+        args.results_dir, args.out, protocols=args.protocol, make_plots=not args.no_plots, readme=args.readme
+    )
     for r in res.refused:
         print(r, file=sys.stderr)
     print(res)
@@ -311,5 +318,11 @@ def register(subparsers: Any) -> None:
     b.add_argument("--out", default="leaderboard", help="where README.md, index.html, plots/ go")
     b.add_argument("--protocol", nargs="+", help="only these protocols (default: all found)")
     b.add_argument("--no-plots", action="store_true")
+    b.add_argument(
+        "--readme",
+        default=None,
+        metavar="FILE",
+        help="also rewrite the results block of FILE (e.g. README.md): headline, claims and IP02 tables",
+    )
     b.add_argument("--strict", action="store_true", help="exit 1 if any results folder is refused")
     b.set_defaults(func=cmd_build)
