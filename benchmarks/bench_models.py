@@ -6,6 +6,8 @@
 * batch-1 prediction latency (c = 32, m = 32, one forward pass) on ONE CPU thread, p50 and p99,
   for fm-3.4m and st-200k — eager fp32 and, with ``--compile``, torch.compile (inductor, frozen
   weights; fp32 and bf16 autocast), the path of ``compile_model=True``; target p50 <= 5 ms;
+* the same with ``predict_precision="int8"`` (dynamic int8 quantization of the linear layers),
+  and what it costs: fm-pre's MSE on validation windows in fp32 and in int8;
 * training throughput (tokens/s: batch 64 x 64 steps, forward + backward + AdamW) of fm-3.4m with
   dynfm's training step (fp32, and bf16 autocast with SDPA's math kernel, the trainer's default
   on bf16 CPUs) versus a plain ``nn.TransformerEncoder`` of the same size (d_model 128, 20
@@ -135,6 +137,50 @@ def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
     )
 
 
+def latency_model(name: str) -> tuple[nn.Module, str]:
+    """The shipped fm-pre weights for fm-3.4m where present, else a seeded random init.
+
+    Which weights matters for CPU timings: the tiny values of a fresh init (std 0.02) produce
+    subnormal floats deep in the stack, which are slow; trained weights do not.
+    """
+    if name == "fm-3.4m":
+        try:
+            from dynfm.models.foundation import load_pretrained
+
+            return load_pretrained()[0].eval(), "the shipped fm-pre checkpoint (baselines/fm-pre)"
+        except FileNotFoundError:
+            pass
+    torch.manual_seed(0)
+    return DynTransformer(PRESETS[name]).eval(), "random init (seed 0)"
+
+
+def int8_accuracy(n: int) -> None:
+    """What int8 costs in accuracy: fm-pre's MSE on validation windows, fp32 against int8.
+
+    Validation windows, never test windows: this decides whether int8 is an acceptable option,
+    so it must not look at what the leaderboard scores.
+    """
+    import dynfm
+    from dynfm import models
+
+    try:
+        fp32 = models.get("fm-pre", batch_size=256)
+    except FileNotFoundError as exc:
+        print(f"int8 accuracy: skipped ({exc})")
+        return
+    int8 = models.get("fm-pre", batch_size=256, predict_precision="int8")
+    for ds in ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1"):
+        val = dynfm.load_dataset(ds, split="val", progress=False)
+        xc, uc, uf, xf = (a[:n] for a in val.windows(32, 32))
+        a, b = fp32.predict(xc, uc, uf), int8.predict(xc, uc, uf)
+        mse_a, mse_b = (float(((p - xf) ** 2).sum(-1).mean()) for p in (a, b))
+        rel = float(np.linalg.norm(b - a) / np.linalg.norm(a))
+        print(
+            f"int8 accuracy fm-pre {ds} val ({len(xc)} windows): MSE fp32 {mse_a:.4g}  int8 {mse_b:.4g} "
+            f"({(mse_b / mse_a - 1) * 100:+.2f} %), predictions differ by {rel * 100:.2f} % (relative L2)"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=300, help="latency samples per configuration")
@@ -143,6 +189,8 @@ def main() -> None:
     ap.add_argument("--compile", action="store_true", help="also time torch.compile + bf16 autocast latency")
     ap.add_argument("--no-bf16-train", action="store_true", help="skip the bf16-autocast training variant")
     ap.add_argument("--only", choices=["latency", "throughput"], help="run one part only")
+    ap.add_argument("--no-accuracy", action="store_true", help="skip the int8-vs-fp32 MSE check of fm-pre")
+    ap.add_argument("--accuracy-windows", type=int, default=300, help="validation windows per dataset")
     args = ap.parse_args()
 
     print(f"torch {torch.__version__}, bf16 CPU support: {torch.cpu._is_avx512_bf16_supported()}")
@@ -155,8 +203,8 @@ def main() -> None:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     for name in ("fm-3.4m", "st-200k") if args.only != "throughput" else ():
-        torch.manual_seed(0)
-        model = DynTransformer(PRESETS[name]).eval()
+        model, weights = latency_model(name)
+        print(f"latency {name}: weights {weights}")
         p50, p99 = latency(model, args.n)
         print(f"latency {name} batch-1 c=32 m=32, 1 thread, eager fp32: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
         # What TransformerPredictor(jit_model=True) does: torch.jit.trace + freeze of the network.
@@ -171,6 +219,13 @@ def main() -> None:
         print(
             f"latency {name} batch-1 c=32 m=32, 1 thread, jit-frozen fp32 (whole predict() call): "
             f"p50 {p50:.2f} ms  p99 {p99:.2f} ms"
+        )
+        # predict_precision="int8": dynamic int8 quantization of the linear layers, then the same jit path
+        holder.predict_precision, holder._traced, holder._quantized = "int8", {}, None
+        p50, p99 = latency(model, args.n, fn=lambda h=holder, a=jx, b=ju, c=juf: h.predict(a, b, c))
+        print(
+            f"latency {name} batch-1 c=32 m=32, 1 thread, jit-frozen int8 dynamic quantization "
+            f"(whole predict() call): p50 {p50:.2f} ms  p99 {p99:.2f} ms"
         )
         if args.compile:
             x, u, uf = torch.randn(1, 32, 4), torch.zeros(1, 32, 1), torch.zeros(1, 32, 1)
@@ -194,6 +249,8 @@ def main() -> None:
                 print(
                     f"latency {name} batch-1 c=32 m=32, 1 thread, compiled {prec}: p50 {p50:.2f} ms  p99 {p99:.2f} ms"
                 )
+    if args.only != "throughput" and not args.no_accuracy:
+        int8_accuracy(args.accuracy_windows)
     torch.set_num_threads(threads)
     if args.only != "latency":
         print(f"training throughput on {threads} threads, batch 64 x 64 steps:")

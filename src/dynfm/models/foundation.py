@@ -29,6 +29,9 @@ from dynfm.models.base import check_predict_inputs
 from dynfm.models.transformer import DynTransformer, TransformerConfig, forecast, preset
 
 FM_PRE_ENV = "DYNFM_FM_PRE"
+# fp32: exact; bf16: autocast; int8: dynamic quantization of the linear layers (CPU), the
+# lowest batch-1 latency (benchmarks/bench_models.py prints its latency and its MSE change)
+PREDICT_PRECISIONS = ("fp32", "bf16", "int8")
 # released pretrained weights -> the environment variable that points elsewhere
 RELEASE_ENV = {"fm-pre": FM_PRE_ENV, "fm-pre-control": "DYNFM_FM_PRE_CONTROL"}
 
@@ -89,8 +92,13 @@ class TransformerPredictor:
         unknown = sorted(set(train_kwargs or {}) - known)
         if unknown:
             raise ValueError(f"{self.name}: unknown training options {unknown}; known: {sorted(known)}")
-        if predict_precision not in ("fp32", "bf16"):
-            raise ValueError(f"{self.name}: predict_precision must be fp32 or bf16, got {predict_precision!r}")
+        if predict_precision not in PREDICT_PRECISIONS:
+            raise ValueError(
+                f"{self.name}: predict_precision must be one of {', '.join(PREDICT_PRECISIONS)}, "
+                f"got {predict_precision!r}"
+            )
+        if predict_precision == "int8" and torch.device(device).type != "cpu":
+            raise ValueError(f"{self.name}: predict_precision='int8' (dynamic quantization) runs on CPU only")
         self.model = model.to(device).eval()
         self.cfg: TransformerConfig = model.cfg
         self.batch_size = int(batch_size)
@@ -103,6 +111,9 @@ class TransformerPredictor:
         # batch-1 gain without inductor; fp32 only. Invalidated by fit (the weights change).
         self.jit_model = bool(jit_model)
         self._traced: dict[tuple[int, ...], Any] = {}
+        # int8: a dynamically quantized copy of the network (weights int8, activations quantized
+        # per call) for the lowest CPU latency; made on first use, dropped by fit.
+        self._quantized: torch.nn.Module | None = None
         self.train_kwargs = {**self.train_defaults, **(train_kwargs or {})}
         self.out_dir = out_dir
         self.verbose = verbose
@@ -115,6 +126,7 @@ class TransformerPredictor:
         from dynfm.training.trainer import train as run_training
 
         self._traced.clear()  # traced copies hold the old weights as constants
+        self._quantized = None
         if len(train) == 0:
             return
         cfg = TrainConfig(**{**self.train_kwargs, "seed": int(seed)})
@@ -134,6 +146,21 @@ class TransformerPredictor:
         self._train(train, val, seed)
 
     # -------------------------------------------------------------- predict
+    def _inference_net(self) -> torch.nn.Module:
+        """The module that maps features to outputs at ``predict_precision``."""
+        if self.predict_precision != "int8":
+            return self.model
+        if self._quantized is None:
+            import copy
+            import warnings
+
+            with warnings.catch_warnings():  # torch.ao.quantization's deprecation notice
+                warnings.simplefilter("ignore")
+                from torch.ao.quantization import quantize_dynamic
+
+                self._quantized = quantize_dynamic(copy.deepcopy(self.model).eval(), {torch.nn.Linear}, torch.qint8)
+        return self._quantized
+
     def _jit_net(self, feats: torch.Tensor) -> Any:
         key = tuple(feats.shape)
         if key not in self._traced:
@@ -143,17 +170,25 @@ class TransformerPredictor:
             # path on CPU that needs no 20 s inductor compile (benchmarks/bench_models.py compares).
             with torch.no_grad(), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                traced = torch.jit.trace(self.model, (feats,), check_trace=False)
-                self._traced[key] = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
+                net = self._inference_net()
+                traced = torch.jit.freeze(torch.jit.trace(net, (feats,), check_trace=False).eval())
+                # oneDNN prepacking (optimize_for_inference) is for float linears; int8 keeps fbgemm's
+                self._traced[key] = traced if net is not self.model else torch.jit.optimize_for_inference(traced)
         return self._traced[key]
 
     def _forecast_fn(self) -> Any:
-        if self.jit_model and self.predict_precision == "fp32":
+        if self.jit_model and self.predict_precision in ("fp32", "int8"):
 
             def call(model: Any, x: torch.Tensor, u: torch.Tensor, uf: torch.Tensor) -> torch.Tensor:
                 return forecast(model, x, u, uf, net=_ShapeCachedNet(self))
 
             return call
+        if self.predict_precision == "int8":
+
+            def call_q(model: Any, x: torch.Tensor, u: torch.Tensor, uf: torch.Tensor) -> torch.Tensor:
+                return forecast(model, x, u, uf, net=self._inference_net())
+
+            return call_q
         if not self.compile_model:
             return forecast
         if self._compiled is None:
@@ -178,7 +213,8 @@ class TransformerPredictor:
         if uf.shape[1] < 1:
             raise ValueError(f"predict: the horizon must have at least one step, got m = {uf.shape[1]}")
         out = np.empty((x.shape[0], uf.shape[1], x.shape[2]), dtype=np.float32)
-        self.model.eval()
+        if self.model.training:  # eval() walks all 170 submodules: a visible cost at batch 1
+            self.model.eval()
         with (
             torch.inference_mode(),
             torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.predict_precision == "bf16"),
