@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from dynfm.harness import plan as plan_doc
 from dynfm.harness.submission import KINDS
 
 
@@ -72,8 +73,34 @@ def cmd_run(args: argparse.Namespace) -> int:
     return worst
 
 
+def cmd_plan(args: argparse.Namespace) -> int:
+    from dynfm.harness.model_spec import BUILTINS
+    from dynfm.harness.plan import plan, render
+    from dynfm.harness.protocol import load_protocol
+
+    protocol = load_protocol(args.protocol)
+    models = list(BUILTINS) if args.model == ["all"] else args.model
+    unknown = sorted(set(models) - set(BUILTINS))
+    if unknown:
+        raise ValueError(f"dynfm bench plan: {unknown} are not built-in models ({', '.join(BUILTINS)})")
+    print(render(protocol, plan(protocol, models, device=args.device, time_steps=not args.no_timing), args.device))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``run`` to ``dynfm bench``."""
+    """Add ``run`` and ``plan`` to ``dynfm bench``."""
+    pl = subparsers.add_parser(
+        "plan",
+        help="count a protocol's runs and training steps per model and time them on a device",
+        description=plan_doc.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    pl.add_argument("--protocol", default="paper", help="smoke | quick | paper | path/to/protocol.yaml (default paper)")
+    pl.add_argument("--model", nargs="+", default=["all"], help="built-in models (default: all)")
+    pl.add_argument("--device", default="cpu", help="where to time the training steps, e.g. cuda")
+    pl.add_argument("--no-timing", action="store_true", help="count only; do not time training steps")
+    pl.set_defaults(func=cmd_plan)
+
     p = subparsers.add_parser(
         "run",
         help="run a benchmark protocol on a model (resumes an interrupted run)",
