@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.installed
 export DYNFM_MIRROR ?= $(abspath ../shared/mirror)
 
-.PHONY: install demo test lint bench clean chromium
+.PHONY: install demo test lint bench clean chromium publish
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,18 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_data.py
+
+# The published leaderboard: every built-in model on benchmark/quick.yaml and
+# benchmark/ip02-fewshot.yaml into leaderboard/results/, then the leaderboard and the README's
+# results block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix);
+# every run is appended as it finishes, so an interrupted `make publish` resumes where it stopped.
+PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fnn st fm-ft fm-ft-control
+PUBLISH_WORKERS ?= 2
+publish: $(STAMP)
+	for p in quick ip02-fewshot; do for m in $(PUBLISH_MODELS); do \
+	  $(VENV)/bin/dynfm bench run --model $$m --protocol $$p --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
+	done; done
+	$(VENV)/bin/dynfm leaderboard build --readme README.md --strict
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
