@@ -105,3 +105,34 @@ def test_ip02_fewshot_trains_on_one_run_and_tests_on_the_others(
     assert pers["fraction"] == 0.0 and pers["n_test"] == len(test)
     assert all("example" not in r for r in lr + [pers])  # recorded data: no stored windows
     assert main(["leaderboard", "validate", str(results)]) == 0
+
+
+def test_records_carry_the_checkpoint_and_validate_refuses_a_mix(
+    tiny_protocol: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """fm-pre's records name the weights they used; two checkpoints in one protocol are refused."""
+    import torch
+
+    from dynfm.models.transformer import DynTransformer, TransformerConfig
+    from dynfm.training import checkpoint as ckpt
+
+    tiny = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
+    torch.manual_seed(0)
+    ckpt.save_model(tmp_path / "w", DynTransformer(tiny).state_dict(), tiny.to_dict())
+    sha = ckpt.read_config(tmp_path / "w")["weights"]["sha256"]
+    monkeypatch.setenv("DYNFM_FM_PRE", str(tmp_path / "w"))
+    results = tmp_path / "results"
+    assert main(["bench", "run", "--model", "fm-pre", "--protocol", "tiny", "--results-dir", str(results),
+                 "--no-progress"]) == 0
+    path = results / "fm-pre" / "results.jsonl"
+    (rec,) = [json.loads(x) for x in path.read_text().splitlines()]
+    assert rec["status"] == "ok" and rec["checkpoint_sha256"] == sha
+    assert main(["leaderboard", "validate", str(results)]) == 0
+    capsys.readouterr()
+    lines = path.read_text().splitlines()
+    other = json.loads(lines[0])
+    other["checkpoint_sha256"] = "0" * 64
+    other["repeat"], other["seed"] = 1, 1  # stands in for a run made later with other weights
+    path.write_text(lines[0] + "\n" + json.dumps(other) + "\n")
+    assert main(["leaderboard", "validate", str(results)]) == 1
+    assert "runs used different pretrained checkpoints" in capsys.readouterr().out

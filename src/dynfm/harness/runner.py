@@ -295,7 +295,7 @@ def fit_predict(
     """Build the model, check it applies, fit, predict in batches; report each phase via ``emit``.
 
     Events: ``("not_applicable", reason)``, ``("fit_done", fit_s, n_params)``,
-    ``("result", pred, predict_s, n_params, gpu)``, ``("error", phase, message)``.
+    ``("result", pred, predict_s, n_params, gpu, checkpoint_sha256)``, ``("error", phase, message)``.
     Runs in the child process (local engine) or inline in a Ray worker.
     """
     phase = "init"
@@ -342,7 +342,8 @@ def fit_predict(
                 )
             out[s:e] = metrics.check_prediction(arr, (e - s, m, d_x))
         predict_s = time.perf_counter() - t0
-        emit("result", out, predict_s, _count_params(model) or n_params, gpu_name())
+        ckpt_sha = getattr(model, "checkpoint_sha256", None)
+        emit("result", out, predict_s, _count_params(model) or n_params, gpu_name(), ckpt_sha)
     except BaseException as exc:  # noqa: BLE001 - the run fails, the matrix goes on
         emit("error", phase, _short_tb(exc))
 
@@ -474,10 +475,13 @@ def _finish_job(
         return make_record(
             **common, status="failed", error=f"{msg[1]}: {msg[2]}", fit_s=job.fit_s, n_params=job.n_params
         )
-    _, pred, predict_s, n_params, gpu = msg
-    return make_record(
+    _, pred, predict_s, n_params, gpu, ckpt_sha = msg
+    rec = make_record(
         **common, status="ok", fit_s=job.fit_s, predict_s=predict_s, n_params=n_params, pred=pred, gpu=gpu
     )
+    if isinstance(ckpt_sha, str) and ckpt_sha:
+        rec["checkpoint_sha256"] = ckpt_sha  # the pretrained weights the run used (or started from)
+    return rec
 
 
 def run_local(

@@ -7,6 +7,8 @@ reason, each naming the file, line and field — unless:
 * every line of ``results.jsonl`` is a complete JSON record with the fields and types of
   DESIGN.md "Results", its ``model`` is the submission's name, and no number is NaN or inf;
 * no run appears twice;
+* all runs of a protocol used the same pretrained weights (field ``checkpoint_sha256``, where the
+  model has a checkpoint);
 * every run of the protocol's matrix is there (full coverage), none failed, none extra, and the
   protocol file still hashes to the ``protocol_sha256`` of the records;
 * each record's ``dataset_sha256`` equals the sha256 of the dataset's current manifest — results
@@ -260,6 +262,19 @@ def validate_folder(
                     f"{res_path}: a record has c={r['c']}, m={r['m']}; protocol {pname} has c={proto.c}, m={proto.m}"
                 )
                 break
+
+    # one set of pretrained weights per protocol: records of two checkpoints are two models
+    by_proto: dict[str, set[str | None]] = {}
+    for r in rep.records:
+        if r.get("status") == "ok":
+            by_proto.setdefault(r["protocol"], set()).add(r.get("checkpoint_sha256"))
+    for pname, shas in sorted(by_proto.items()):
+        if len(shas) > 1:
+            listed = ", ".join(sorted(s[:12] + "…" if s else "none recorded" for s in shas))
+            rep.errors.append(
+                f"{res_path}: protocol {pname}: runs used different pretrained checkpoints (checkpoint_sha256 "
+                f"{listed}); rerun them all on one checkpoint, or submit each checkpoint under its own name"
+            )
 
     # dataset versions
     by_ds: dict[tuple[str, str | None], set[str]] = {}

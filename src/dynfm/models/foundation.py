@@ -268,6 +268,8 @@ class FMPretrained(TransformerPredictor):
     def __init__(self, checkpoint: str | None = None, **kw: Any) -> None:
         model, meta = load_pretrained(checkpoint, self.release)
         self.checkpoint_info = meta.get("info", {})
+        # provenance: the harness stores it in every results record of this model
+        self.checkpoint_sha256 = (meta.get("weights") or {}).get("sha256")
         super().__init__(model, **kw)
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
@@ -311,6 +313,7 @@ class FMFinetuned(TransformerPredictor):
     ) -> None:
         model, meta = load_pretrained(checkpoint, self.release)
         self.checkpoint_info = meta.get("info", {})
+        self.checkpoint_sha256 = (meta.get("weights") or {}).get("sha256")  # the weights fine-tuning starts from
         self._pretrained = {k: v.detach().clone() for k, v in model.state_dict().items()}
         super().__init__(
             model,
