@@ -228,5 +228,5 @@ def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> No
     assert text.startswith("# title\n\nintro\n") and text.endswith("\n## more\n") and "STALE-BLOCK" not in text
     assert not front_page.update_readme(readme, block)  # the same results: the file is left alone
     (tmp_path / "bare.md").write_text("# no markers\n")
-    with pytest.raises(ValueError, match="bare.md: no results block"):
+    with pytest.raises(ValueError, match="bare.md: no generated block"):
         front_page.update_readme(tmp_path / "bare.md", block)

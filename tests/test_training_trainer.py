@@ -357,6 +357,17 @@ def test_cli_pretrain_init_from_continues_the_weights_and_records_the_lineage(tm
     assert info["init_from"] == str(tmp_path / "a") and info["init_from_info"]["steps"] == 2
     assert info["init_from_info"]["cpu_seconds"] > 0 and info["cpu_seconds"] > 0
     capsys.readouterr()
+    # the card block is generated from what the checkpoint records, both stages and their sum
+    from dynfm.training.card import BEGIN, END, render
+
+    text = render(tmp_path / "b")
+    assert "| 1 | `synthetic-oscillators` | 2 | 512 |" in text and "| 2 | `synthetic-oscillators` | 1 | 256 |" in text
+    assert "| **all** | | **3** | **768** |" in text and f"sha256 `{meta['weights']['sha256']}`" in text
+    card = tmp_path / "README.md"
+    card.write_text(f"# card\n{BEGIN}\n{END}\nmore\n")
+    assert main(["train", "card", str(tmp_path / "b"), "--readme", str(card)]) == 0
+    assert text.strip() in card.read_text() and card.read_text().endswith(f"{END}\nmore\n")
+    capsys.readouterr()
     # a different architecture is refused with a message naming the option
     other = [*base[:5], "fm-3.4m", *base[6:]]
     assert main([*other, "--init-from", str(tmp_path / "a"), "--out", str(tmp_path / "c")]) == 2

@@ -95,6 +95,16 @@ def register(subparsers: Any) -> None:
     )
     pre.set_defaults(func=run_pretrain)
 
+    card = subparsers.add_parser(
+        "card",
+        help="print (or write into a model card) the training budget a model folder records",
+        description="The training-budget block of a model card, generated from FOLDER/config.json: every "
+        "pretraining stage, its corpus, steps, tokens, wall and CPU time, the validation curve and commands.",
+    )
+    card.add_argument("folder", help="model folder (model.safetensors + config.json), e.g. baselines/fm-pre")
+    card.add_argument("--readme", default=None, metavar="FILE", help="rewrite the card block of FILE instead")
+    card.set_defaults(func=run_card)
+
     ft = subparsers.add_parser(
         "finetune",
         help="fine-tune a pretrained checkpoint on a dataset's training subset",
@@ -105,6 +115,17 @@ def register(subparsers: Any) -> None:
     ft.add_argument("--fraction", type=float, default=None, help="protocol training subset (e.g. 0.02)")
     ft.add_argument("--repeat", type=int, default=0)
     ft.set_defaults(func=run_finetune)
+
+
+def run_card(args: argparse.Namespace) -> int:
+    from dynfm.training import card
+
+    if args.readme:
+        changed = card.update_card(args.folder, args.readme)
+        print(f"{args.readme}: {'updated' if changed else 'already up to date'}")
+    else:
+        print(card.render(args.folder), end="")
+    return 0
 
 
 def _train_config(args: argparse.Namespace, defaults: dict[str, Any]) -> Any:
