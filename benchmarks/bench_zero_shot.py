@@ -1,0 +1,64 @@
+"""Zero-shot sanity check of pretrained checkpoints on validation windows (never test windows).
+
+    .venv/bin/python benchmarks/bench_zero_shot.py [--models fm-pre fm-pre-control] [--n 1000]
+
+Prints, per dataset with a validation split, the MSE (the paper's: mean over the horizon of the
+squared Euclidean error) of each model and of persistence on the first N validation windows,
+c = 32, m = 32. It is what a model card quotes right after training; the leaderboard's numbers
+come from the test windows through `dynfm bench run`. Validation windows only, so that looking
+at these numbers while choosing a checkpoint cannot tune anything on the test set.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+DATASETS = ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1", "furuta-qube-hw@v1", "cartpole-hw@v1")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", nargs="+", default=["fm-pre", "fm-pre-control"])
+    ap.add_argument("--n", type=int, default=1000, help="validation windows per dataset (first N)")
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument(
+        "--checkpoint",
+        nargs="+",
+        default=[],
+        metavar="LABEL=DIR",
+        help="also score the weights in DIR (zero-shot, as fm-pre does), under the column LABEL",
+    )
+    args = ap.parse_args()
+
+    import torch
+
+    import dynfm
+    from dynfm import models
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    preds = {name: models.get(name, batch_size=256) for name in args.models}
+    for item in args.checkpoint:
+        label, _, folder = item.partition("=")
+        if not folder:
+            raise SystemExit(f"--checkpoint {item!r}: expected LABEL=DIR")
+        preds[label] = models.get("fm-pre", checkpoint=folder, batch_size=256)
+    preds["persistence"] = models.get("persistence")
+    for name, m in preds.items():
+        sha = getattr(m, "checkpoint_sha256", None)
+        if sha:
+            print(f"{name}: weights sha256 {sha[:16]}…")
+    header = f"{'dataset (val windows)':<34}" + "".join(f"{n:>16}" for n in preds)
+    print(header)
+    for ds in DATASETS:
+        val = dynfm.load_dataset(ds, split="val", progress=False)
+        xc, uc, uf, xf = (a[: args.n] for a in val.windows(32, 32))
+        row = f"{ds + f' ({len(xc)})':<34}"
+        for m in preds.values():
+            p = m.predict(xc, uc, uf)
+            row += f"{float(((p - xf) ** 2).sum(-1).mean()):>16.4g}"
+        print(row)
+
+
+if __name__ == "__main__":
+    main()
