@@ -1,7 +1,7 @@
-# quick: the whole matrix on one CPU box in an hour or two. The full datasets and the paper's
+# quick: the whole matrix on one CPU box in a few hours. The full datasets and the paper's
 # fractions, but 5 repeats, the first 500 test windows, and wall-clock training budgets.
 name: quick
-description: one CPU box, an hour or two; full datasets, 5 repeats, capped training time
+description: one 2-core CPU box, about two hours of training for all models (dynfm bench plan); full datasets, 5 repeats, capped training time
 c: 32
 m: 32
 fractions: [0.02, 0.1, 1.0]

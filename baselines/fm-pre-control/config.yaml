@@ -14,4 +14,7 @@ pretraining:
     dynfm train pretrain --dataset rkhs-control@v1 --model fm-3.4m --init-from runs/fm-pre-long
     --out runs/fm-pre-control --steps 8500 --batch-size 64 --lr 5e-4 --warmup-steps 200
     --max-seconds 8100 --ckpt-every 250 --val-every 250 --log-every 50 --precision auto
-    --threads 1 --seed 1 --release baselines/fm-pre-control --release-dtype bf16
+    --threads 1 --seed 1
+  stage2_resumed: >-
+    the same command with --steps 9300 --max-seconds 9000, plus
+    --release baselines/fm-pre-control --release-dtype bf16

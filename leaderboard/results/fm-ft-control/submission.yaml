@@ -1,0 +1,9 @@
+name: fm-ft-control
+kind: fine-tuned
+pretraining_data:
+- rkhs-pretrain
+- rkhs-control
+trained_on_eval_data: false
+n_params: null
+code: dynfm built-in `fm-ft-control`
+notes: ''

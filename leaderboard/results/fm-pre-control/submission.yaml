@@ -1,0 +1,9 @@
+name: fm-pre-control
+kind: zero-shot
+pretraining_data:
+- rkhs-pretrain
+- rkhs-control
+trained_on_eval_data: false
+n_params: null
+code: dynfm built-in `fm-pre-control`
+notes: ''
