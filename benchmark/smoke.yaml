@@ -22,4 +22,5 @@ budgets:                    # constructor options per built-in model (see baseli
   fnn: {max_epochs: 2, steps_per_epoch: 10, max_seconds: 1}
   st: {steps: 3, max_seconds: 1, val_every: 3, val_max_rows: 64}
   fm-ft: {steps: 1, max_seconds: 1, val_every: 1, val_max_rows: 32}   # 3.4 M parameters: one step on CPU
+  fm-ft-control: {steps: 1, max_seconds: 1, val_every: 1, val_max_rows: 32}
   "*": {}

@@ -27,6 +27,27 @@ def test_shipped_protocols_load(name: str) -> None:
         assert set(d.fractions) <= {0.02, 0.1, 1.0} and p.repeats <= 20
 
 
+@pytest.mark.parametrize("name", ["smoke", "quick"])
+def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> None:
+    """A built-in that trains by gradient and has no budget falls back to its full defaults:
+    minutes per fit instead of one step in smoke, uncapped wall time in quick."""
+    import inspect
+
+    from dynfm.models.registry import builtin_class, names
+
+    p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
+    trained = [
+        n
+        for n in names()
+        if getattr(builtin_class(n), "train_defaults", None)
+        or "max_seconds" in inspect.signature(builtin_class(n).__init__).parameters
+    ]
+    assert {"fnn", "st", "fm-ft", "fm-ft-control"} <= set(trained)
+    missing = [n for n in trained if n not in p.budgets]
+    assert not missing, f"benchmark/{name}.yaml has no budget for {missing}"
+    assert all("max_seconds" in p.budgets[n] for n in trained)
+
+
 def test_paper_protocol_is_the_papers() -> None:
     p = load_protocol(REPO / "benchmark" / "paper.yaml")
     assert p.fractions == (0.02, 0.1, 1.0) and p.repeats == 20 and (p.c, p.m) == (32, 32)

@@ -96,17 +96,13 @@ def seconds_per_step(model: str, device: str, steps: int = 4) -> float:
 
     dev = torch.device(device)
     if model == FNN:
-        net = torch.nn.Sequential(
-            torch.nn.Linear(32 * 5, 128),
-            torch.nn.ReLU(),
-            torch.nn.Linear(128, 64),
-            torch.nn.ReLU(),
-            torch.nn.Linear(64, 32),
-            torch.nn.ReLU(),
-            torch.nn.Linear(32, 4),
-        ).to(dev)
-        opt = torch.optim.Adam(net.parameters())
-        z, y = torch.randn(256, 160, device=dev), torch.randn(256, 4, device=dev)
+        from dynfm.models.fnn import FNN as FNNClass
+
+        fnn = FNNClass()  # the built-in's own default network, on cart-pole shapes (d_x 4, d_u 1)
+        d_in = fnn.window * (4 + 1)
+        net = fnn.build_net(d_in, 4).to(dev)
+        opt = torch.optim.Adam(net.parameters(), lr=fnn.lr)
+        z, y = torch.randn(fnn.batch_size, d_in, device=dev), torch.randn(fnn.batch_size, 4, device=dev)
 
         def step() -> None:
             loss = torch.nn.functional.mse_loss(net(z), y)

@@ -95,6 +95,19 @@ def run_ray(
     custom_loader = None if cache.loader is _load else cache.loader  # tests and custom sources only
     limit = protocol.fit_timeout_s + protocol.predict_timeout_s
     queue = list(cells)
+
+    def failed(cell: Cell, error: str) -> dict[str, Any]:
+        """The record of a run the worker never reported: it died, or ran past the protocol's limit."""
+        return make_record(
+            name=name,
+            protocol=protocol,
+            cell=cell,
+            data=None,
+            status="failed",
+            error=error,
+            dataset_sha256=_sha_for(cache, cell.dataset),
+        )
+
     inflight: dict[Any, tuple[Cell, float]] = {}
     while queue or inflight:
         while queue and len(inflight) < slots:
@@ -108,32 +121,15 @@ def run_ray(
             try:
                 rec = ray.get(ref)
             except Exception as exc:  # noqa: BLE001 - a dead worker fails this run only
-                rec = make_record(
-                    name=name,
-                    protocol=protocol,
-                    cell=cell,
-                    data=None,
-                    status="failed",
-                    error=f"ray task failed: {_short_tb(exc)}",
-                    dataset_sha256=_sha_for(cache, cell.dataset),
-                )
+                rec = failed(cell, f"ray task failed: {_short_tb(exc)}")
             on_record(rec)
         now = time.monotonic()
         for ref, (cell, t0) in list(inflight.items()):
             if now - t0 > limit:
                 ray.cancel(ref, force=True)
                 inflight.pop(ref)
-                on_record(
-                    make_record(
-                        name=name,
-                        protocol=protocol,
-                        cell=cell,
-                        data=None,
-                        status="failed",
-                        error=f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray)",
-                        dataset_sha256=_sha_for(cache, cell.dataset),
-                    )
-                )
+                why = f"timed out after {limit:g} s (fit_s + predict_s of protocol {protocol.name}, ray)"
+                on_record(failed(cell, why))
 
 
 def _sha_for(cache: DataCache, d: DatasetEntry) -> str | None:

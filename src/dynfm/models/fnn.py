@@ -83,7 +83,8 @@ class FNN:
         self.n_params = 0
         self.history: list[dict[str, float]] = []
 
-    def _build(self, d_in: int, d_out: int) -> nn.Sequential:
+    def build_net(self, d_in: int, d_out: int) -> nn.Sequential:
+        """The MLP for windows of `d_in` inputs; public so that `dynfm bench plan` times the very same network."""
         layers: list[nn.Module] = []
         prev = d_in
         for h in self.hidden:
@@ -107,7 +108,7 @@ class FNN:
         dsd = torch.tensor(np.maximum(d.std(0), 1e-6), dtype=torch.float32)
         tr = _Windows(train, w, mu, sd, dmu, dsd)
         va = _Windows(val, w, mu, sd, dmu, dsd) if val is not None and len(val) and val.L > w else None
-        net = self._build(w * (train.d_x + train.d_u), train.d_x)
+        net = self.build_net(w * (train.d_x + train.d_u), train.d_x)
         opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
         per_epoch = math.ceil(tr.n / self.batch_size)
         if self.steps_per_epoch:
