@@ -36,15 +36,21 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_data.py
 
 # The published leaderboard: every built-in model on benchmark/quick.yaml and
-# benchmark/ip02-fewshot.yaml into leaderboard/results/, then the leaderboard and the README's
-# results block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix);
-# every run is appended as it finishes, so an interrupted `make publish` resumes where it stopped.
+# benchmark/ip02-fewshot.yaml, and the fine-tuning budget study benchmark/ft-budget.yaml for the
+# models it compares, into leaderboard/results/; then the leaderboard and the README's results
+# block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix); every run
+# is appended as it finishes, so an interrupted `make publish` resumes where it stopped. Run
+# nothing else meanwhile: the trained models' budgets are wall-clock seconds.
 PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fnn st fm-ft fm-ft-control
+BUDGET_MODELS ?= fm-ft st fnn lr fm-pre persistence
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick ip02-fewshot; do for m in $(PUBLISH_MODELS); do \
 	  $(VENV)/bin/dynfm bench run --model $$m --protocol $$p --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
 	done; done
+	for m in $(BUDGET_MODELS); do \
+	  $(VENV)/bin/dynfm bench run --model $$m --protocol ft-budget --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
+	done
 	$(VENV)/bin/dynfm leaderboard build --readme README.md --strict
 
 clean:

@@ -66,6 +66,13 @@ def test_bench_run_validate_build(tiny_protocol: Path, tmp_path: Path, capsys: p
     assert main(["leaderboard", "build", "--results-dir", str(results), "--out", str(out), "--strict"]) == 0
     readme = (out / "README.md").read_text()
     assert "### cartpole-fixed-zero@v1+small" in readme and "| lr | from-scratch |" in readme
+    # a stale record makes --strict refuse lr and leave the board as it was
+    lines = (results / "lr" / "results.jsonl").read_text().splitlines()
+    stale = {**json.loads(lines[0]), "protocol_sha256": "0" * 64}
+    (results / "lr" / "results.jsonl").write_text("\n".join([json.dumps(stale), *lines[1:]]) + "\n")
+    assert main(["leaderboard", "build", "--results-dir", str(results), "--out", str(out), "--strict"]) == 1
+    assert "nothing written" in capsys.readouterr().err and (out / "README.md").read_text() == readme
+    (results / "lr" / "results.jsonl").write_text("\n".join(lines) + "\n")
     assert main(["plot", "mse-range", "--dataset", "cartpole-fixed-zero", "--results", str(results),
                  "--out", str(tmp_path / "f.png")]) == 0
 

@@ -18,7 +18,7 @@ from test_harness_toys import protocol_yaml, write_protocol
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("name", ["smoke", "quick", "paper"])
+@pytest.mark.parametrize("name", ["smoke", "quick", "paper", "ip02-fewshot", "ft-budget"])
 def test_shipped_protocols_load(name: str) -> None:
     p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
     assert p.name == name and p.c == 32 and p.m == 32 and len(p.sha256) == 64
@@ -27,7 +27,7 @@ def test_shipped_protocols_load(name: str) -> None:
         assert set(d.fractions) <= {0.02, 0.1, 1.0} and p.repeats <= 20
 
 
-@pytest.mark.parametrize("name", ["smoke", "quick"])
+@pytest.mark.parametrize("name", ["smoke", "quick", "ft-budget"])
 def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> None:
     """A built-in that trains by gradient and has no budget falls back to its full defaults:
     minutes per fit instead of one step in smoke, uncapped wall time in quick."""

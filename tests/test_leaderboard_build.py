@@ -230,3 +230,32 @@ def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> No
     (tmp_path / "bare.md").write_text("# no markers\n")
     with pytest.raises(ValueError, match="bare.md: no generated block"):
         front_page.update_readme(tmp_path / "bare.md", block)
+
+
+def test_budget_study_table_puts_the_base_protocol_row_under_a_changed_budget() -> None:
+    from dynfm.harness.protocol import parse_protocol
+    from dynfm.leaderboard import front_page
+
+    def proto(name: str, ft_s: int) -> object:
+        return parse_protocol(
+            {"name": name, "c": 32, "m": 32, "fractions": [0.02], "repeats": 2, "seed": 0,
+             "datasets": [{"id": "cartpole-fixed-zero@v1"}],
+             "budgets": {"fm-ft": {"max_seconds": ft_s}, "fnn": {"max_seconds": 20}}},
+            where=f"{name}.yaml",
+        )
+
+    es = [_e("fm-ft", FIX, 0.02, 0.1, 0.09, 0.2, "fine-tuned"), _e("fnn", FIX, 0.02, 0.01, 0.005, 0.02)]
+    for e in es:
+        e.protocol = "ft-budget"
+    quick = [_e("fm-ft", FIX, 0.02, 0.3, 0.25, 0.35, "fine-tuned"), _e("fnn", FIX, 0.02, 0.011, 0.01, 0.02)]
+    for e in quick:
+        e.protocol = "quick"
+    protocols = {"ft-budget": proto("ft-budget", 240), "quick": proto("quick", 40)}
+    table = front_page.budget_table([*es, *quick], protocols, "ft-budget", "quick")
+    rows = [ln for ln in table.splitlines() if ln.startswith("| `")]
+    assert rows == [
+        "| `fnn` (ft-budget: 20 s per fit) | from-scratch | 0.01 [0.005, 0.02] |",  # same budget: no quick row
+        "| `fm-ft` (ft-budget: 240 s per fit) | fine-tuned | 0.1 [0.09, 0.2] |",
+        "| `fm-ft` (quick: 40 s per fit) | fine-tuned | 0.3 [0.25, 0.35] |",
+    ]
+    assert front_page.budget_table(quick, protocols, "ft-budget", "quick") is None

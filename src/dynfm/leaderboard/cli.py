@@ -24,7 +24,7 @@ from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import plots as plots_mod
 from dynfm.leaderboard.validate import Report, find_submissions, validate_folder
 
-PROTOCOL_ORDER = ("paper", "quick", "smoke")
+PROTOCOL_ORDER = ("paper", "quick", "ip02-fewshot", "ft-budget", "smoke")
 
 
 @dataclass
@@ -86,8 +86,12 @@ def build_leaderboard(
     protocol_loader: Callable[[str], Protocol] = load_protocol,
     current_sha: Callable[[str, str | None], str | None] | None = None,
     readme: str | Path | None = None,
+    strict: bool = False,
 ) -> BuildResult:
-    """Validate, aggregate and render; see the module docstring for what is written."""
+    """Validate, aggregate and render; see the module docstring for what is written.
+
+    With ``strict``, a refused folder stops the build before anything is written, so the committed
+    leaderboard is never replaced by one that silently lacks a submission."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     res = BuildResult(out=out)
@@ -95,6 +99,8 @@ def build_leaderboard(
     for f in folders:
         rep = validate_folder(f, protocol_loader=protocol_loader, current_sha=current_sha)
         (res.valid if rep.ok else res.refused).append(rep)
+    if strict and res.refused:
+        return res
     subs = [(r.submission, r.records) for r in res.valid]
     entries = tables.aggregate(subs)
     if protocols:
@@ -291,12 +297,20 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_build(args: argparse.Namespace) -> int:
     res = build_leaderboard(
-        args.results_dir, args.out, protocols=args.protocol, make_plots=not args.no_plots, readme=args.readme
+        args.results_dir,
+        args.out,
+        protocols=args.protocol,
+        make_plots=not args.no_plots,
+        readme=args.readme,
+        strict=args.strict,
     )
     for r in res.refused:
         print(r, file=sys.stderr)
+    if args.strict and res.refused:
+        print(f"{res.out}: nothing written (--strict, {len(res.refused)} folder(s) refused)", file=sys.stderr)
+        return 1
     print(res)
-    return 1 if (args.strict and res.refused) else 0
+    return 0
 
 
 def register(subparsers: Any) -> None:
@@ -324,5 +338,5 @@ def register(subparsers: Any) -> None:
         metavar="FILE",
         help="also rewrite the results block of FILE (e.g. README.md): headline, claims and IP02 tables",
     )
-    b.add_argument("--strict", action="store_true", help="exit 1 if any results folder is refused")
+    b.add_argument("--strict", action="store_true", help="if any results folder is refused, write nothing and exit 1")
     b.set_defaults(func=cmd_build)

@@ -1,4 +1,4 @@
-"""The repository README's results block: headline table, claims table, held-out-rig table.
+"""The repository README's results block: headline, claims, held-out-rig and budget-study tables.
 
 ``dynfm leaderboard build --readme README.md`` rewrites what lies between the two marker lines
 below, so the front page shows the same numbers as ``leaderboard/`` and never drifts from the
@@ -26,6 +26,7 @@ HEADLINE_ORDER = ("paper", "quick", "smoke")
 PAPER_DATASETS = ("cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw", "cartpole-hw")
 HELD_OUT = "cartpole-ip02-hw"
 FEWSHOT_PROTOCOL = "ip02-fewshot"
+BUDGET_PROTOCOL = "ft-budget"
 
 
 def _base(ds: str) -> str:
@@ -93,6 +94,48 @@ def held_out_table(entries: list[Entry], headline: str | None) -> str | None:
     return md_table(head, rows)
 
 
+def budget_table(entries: list[Entry], protocols: dict, study: str, base: str | None) -> str | None:
+    """A budget study next to the headline: every (dataset, fraction) column of ``study``, and, for each
+    model whose training budget differs between the two protocols, its ``base`` row under it."""
+    mine = [e for e in entries if e.protocol == study and e.median is not None]
+    if not mine:
+        return None
+    cols = sorted(
+        {(e.dataset, e.fraction) for e in mine if e.fraction > 0},
+        key=lambda c: (PAPER_DATASETS.index(_base(c[0])) if _base(c[0]) in PAPER_DATASETS else 99, c[1]),
+    )
+    p_study, p_base = protocols.get(study), protocols.get(base) if base else None
+
+    def cap(p: Any, m: str, kind: str) -> str:
+        if kind in ("zero-shot", "reference"):
+            return "no training"
+        s = p.budget(m).get("max_seconds") if p is not None else None
+        return f"{s:g} s per fit" if s is not None else "its defaults"
+
+    def row(label: str, kind: str, got: list[Entry]) -> list[str]:
+        cells = []
+        for ds, f in cols:
+            here = [e for e in got if e.dataset == ds and e.fraction in (f, 0.0)]
+            cells.append(_cell(min(here, key=lambda e: e.fraction != f) if here else None))
+        return [label, kind, *cells]
+
+    first = cols[0] if cols else None
+    models = sorted(
+        {e.model for e in mine},
+        key=lambda m: min([e.median for e in mine if e.model == m and (e.dataset, e.fraction) == first] or [1e300]),
+    )
+    rows = []
+    for m in models:
+        got = [e for e in mine if e.model == m]
+        rows.append(row(f"`{m}` ({study}: {cap(p_study, m, got[0].kind)})", got[0].kind, got))
+        if p_study is not None and p_base is not None and p_study.budget(m) != p_base.budget(m):
+            at_base = [e for e in entries if e.protocol == base and e.model == m and e.median is not None]
+            if at_base:
+                rows.append(row(f"`{m}` ({base}: {cap(p_base, m, at_base[0].kind)})", at_base[0].kind, at_base))
+    head = ["model (protocol: training budget)", "kind", *(f"{_base(ds)} {pct(f)}" for ds, f in cols)]
+    return md_table(head, rows)
+
+
 def hosts(records: Iterable[dict[str, Any]], protocol: str) -> list[str]:
     return sorted({str(r.get("host")) for r in records if r.get("protocol") == protocol and r.get("host")})
 
@@ -129,6 +172,17 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
     ho = held_out_table(entries, proto)
     if ho:
         lines += ["The held-out IP02 rig (nobody trains on it; few-shot models see one of its four runs):", "", ho, ""]
+    bt = budget_table(entries, protocols, BUDGET_PROTOCOL, proto)
+    if bt:
+        study = protocols.get(BUDGET_PROTOCOL)
+        lines += [
+            f"Fine-tuning budget study (protocol `{BUDGET_PROTOCOL}`"
+            + (f", {study.repeats} repeats" if study is not None else "")
+            + f"; the {proto} rows of the models whose budget it changes are shown under them):",
+            "",
+            bt,
+            "",
+        ]
     return "\n".join(lines).rstrip() + "\n"
 
 
