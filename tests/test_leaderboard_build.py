@@ -244,7 +244,12 @@ def test_budget_study_table_puts_the_base_protocol_row_under_a_changed_budget() 
             where=f"{name}.yaml",
         )
 
-    es = [_e("fm-ft", FIX, 0.02, 0.1, 0.09, 0.2, "fine-tuned"), _e("fnn", FIX, 0.02, 0.01, 0.005, 0.02)]
+    es = [
+        _e("persistence", FIX, 0.0, 0.001, 0.001, 0.001, "reference"),  # best score, but references go last
+        _e("fm-pre", FIX, 0.0, 1.0, 1.0, 1.0, "zero-shot"),  # its 0 % score stands in the 2 % column
+        _e("fm-ft", FIX, 0.02, 0.1, 0.09, 0.2, "fine-tuned"),
+        _e("fnn", FIX, 0.02, 0.01, 0.005, 0.02),
+    ]
     for e in es:
         e.protocol = "ft-budget"
     quick = [_e("fm-ft", FIX, 0.02, 0.3, 0.25, 0.35, "fine-tuned"), _e("fnn", FIX, 0.02, 0.011, 0.01, 0.02)]
@@ -257,5 +262,7 @@ def test_budget_study_table_puts_the_base_protocol_row_under_a_changed_budget() 
         "| `fnn` (ft-budget: 20 s per fit) | from-scratch | 0.01 [0.005, 0.02] |",  # same budget: no quick row
         "| `fm-ft` (ft-budget: 240 s per fit) | fine-tuned | 0.1 [0.09, 0.2] |",
         "| `fm-ft` (quick: 40 s per fit) | fine-tuned | 0.3 [0.25, 0.35] |",
+        "| `fm-pre` (ft-budget: no training) | zero-shot | 1 [1, 1] |",
+        "| `persistence` (ft-budget: no training) | reference | 0.001 [0.001, 0.001] |",
     ]
     assert front_page.budget_table(quick, protocols, "ft-budget", "quick") is None

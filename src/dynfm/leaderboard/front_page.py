@@ -119,11 +119,14 @@ def budget_table(entries: list[Entry], protocols: dict, study: str, base: str | 
             cells.append(_cell(min(here, key=lambda e: e.fraction != f) if here else None))
         return [label, kind, *cells]
 
-    first = cols[0] if cols else None
-    models = sorted(
-        {e.model for e in mine},
-        key=lambda m: min([e.median for e in mine if e.model == m and (e.dataset, e.fraction) == first] or [1e300]),
-    )
+    first = cols[0] if cols else (None, None)
+
+    def order(m: str) -> tuple[bool, float, str]:
+        """References last; then by the median in the first column (a zero-shot score counts there)."""
+        at = [e for e in mine if e.model == m and e.dataset == first[0] and e.fraction in (first[1], 0.0)]
+        return (any(e.kind == "reference" for e in at), min([e.median for e in at] or [float("inf")]), m)
+
+    models = sorted({e.model for e in mine}, key=order)
     rows = []
     for m in models:
         got = [e for e in mine if e.model == m]
