@@ -336,7 +336,7 @@ def register(subparsers: Any) -> None:
         "--readme",
         default=None,
         metavar="FILE",
-        help="also rewrite the results block of FILE (e.g. README.md): headline, claims and IP02 tables",
+        help="also rewrite the results block of FILE (e.g. README.md): headline, claims, IP02, budget-study tables",
     )
     b.add_argument("--strict", action="store_true", help="if any results folder is refused, write nothing and exit 1")
     b.set_defaults(func=cmd_build)

@@ -38,6 +38,12 @@ def headline_protocol(entries: list[Entry]) -> str | None:
     return next((p for p in HEADLINE_ORDER if p in have), None)
 
 
+def _at(got: list[Entry], ds: str, f: float) -> Entry | None:
+    """The entry of (ds, f), else the zero-shot score at 0 %, which stands in every fraction column."""
+    here = [e for e in got if e.dataset == ds and e.fraction in (f, 0.0)]
+    return min(here, key=lambda e: e.fraction != f) if here else None
+
+
 def _cell(e: Entry | None) -> str:
     return "" if e is None or e.median is None else f"{fmt(e.median)} [{fmt(e.min)}, {fmt(e.max)}]"
 
@@ -58,9 +64,8 @@ def headline_table(entries: list[Entry], standings: list[Standing], protocol: st
     for m in models:
         kind = next(e.kind for e in mine if e.model == m)
         row = [f"`{m}`", kind]
-        for ds, f in cols:
-            got = [e for e in mine if e.model == m and e.dataset == ds and e.fraction in (f, 0.0)]
-            row.append(_cell(min(got, key=lambda e: e.fraction != f) if got else None))
+        got = [e for e in mine if e.model == m]
+        row += [_cell(_at(got, ds, f)) for ds, f in cols]
         rows.append(row)
     return md_table(head, rows)
 
@@ -113,18 +118,14 @@ def budget_table(entries: list[Entry], protocols: dict, study: str, base: str | 
         return f"{s:g} s per fit" if s is not None else "its defaults"
 
     def row(label: str, kind: str, got: list[Entry]) -> list[str]:
-        cells = []
-        for ds, f in cols:
-            here = [e for e in got if e.dataset == ds and e.fraction in (f, 0.0)]
-            cells.append(_cell(min(here, key=lambda e: e.fraction != f) if here else None))
-        return [label, kind, *cells]
+        return [label, kind, *(_cell(_at(got, ds, f)) for ds, f in cols)]
 
     first = cols[0] if cols else (None, None)
 
     def order(m: str) -> tuple[bool, float, str]:
         """References last; then by the median in the first column (a zero-shot score counts there)."""
-        at = [e for e in mine if e.model == m and e.dataset == first[0] and e.fraction in (first[1], 0.0)]
-        return (any(e.kind == "reference" for e in at), min([e.median for e in at] or [float("inf")]), m)
+        e = _at([x for x in mine if x.model == m], *first)
+        return (e is not None and e.kind == "reference", e.median if e is not None else float("inf"), m)
 
     models = sorted({e.model for e in mine}, key=order)
     rows = []
