@@ -4,14 +4,19 @@
 
 Prints, per dataset with a validation split, the MSE (the paper's: mean over the horizon of the
 squared Euclidean error) of each model and of persistence on the first N validation windows,
-c = 32, m = 32. It is what a model card quotes right after training; the leaderboard's numbers
-come from the test windows through `dynfm bench run`. Validation windows only, so that looking
-at these numbers while choosing a checkpoint cannot tune anything on the test set.
+c = 32, m = 32. With ``--flip-inputs`` a second table gives each model's MSE with the future
+inputs flipped in sign and zeroed, and the ratio true / flipped: a model that uses its inputs has
+a ratio well below 1 wherever the inputs move the system. It is what a model card quotes right
+after training; the leaderboard's numbers come from the test windows through `dynfm bench run`.
+Validation windows only, so that looking at these numbers while choosing a checkpoint cannot
+tune anything on the test set.
 """
 
 from __future__ import annotations
 
 import argparse
+
+import numpy as np
 
 DATASETS = ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1", "furuta-qube-hw@v1", "cartpole-hw@v1")
 
@@ -21,6 +26,8 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["fm-pre", "fm-pre-control"])
     ap.add_argument("--n", type=int, default=1000, help="validation windows per dataset (first N)")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--datasets", nargs="+", default=list(DATASETS), help="ids with a validation split")
+    ap.add_argument("--flip-inputs", action="store_true", help="also score with the future inputs flipped / zeroed")
     ap.add_argument(
         "--checkpoint",
         nargs="+",
@@ -50,14 +57,25 @@ def main() -> None:
             print(f"{name}: weights sha256 {sha[:16]}…")
     header = f"{'dataset (val windows)':<34}" + "".join(f"{n:>16}" for n in preds)
     print(header)
-    for ds in DATASETS:
+    flips: list[str] = []
+    for ds in args.datasets:
         val = dynfm.load_dataset(ds, split="val", progress=False)
         xc, uc, uf, xf = (a[: args.n] for a in val.windows(32, 32))
         row = f"{ds + f' ({len(xc)})':<34}"
-        for m in preds.values():
-            p = m.predict(xc, uc, uf)
-            row += f"{float(((p - xf) ** 2).sum(-1).mean()):>16.4g}"
+        for name, m in preds.items():
+            mse = float(((m.predict(xc, uc, uf) - xf) ** 2).sum(-1).mean())
+            row += f"{mse:>16.4g}"
+            if args.flip_inputs and name != "persistence":
+                flipped = float(((m.predict(xc, uc, -uf) - xf) ** 2).sum(-1).mean())
+                zeroed = float(((m.predict(xc, uc, np.zeros_like(uf)) - xf) ** 2).sum(-1).mean())
+                flips.append(
+                    f"{ds:<28}{name:<18}{mse:>12.4g}{flipped:>12.4g}{zeroed:>12.4g}{mse / max(flipped, 1e-30):>14.3f}"
+                )
         print(row)
+    if flips:
+        print(f"\n{'dataset (val windows)':<28}{'model':<18}{'true u':>12}{'flipped u':>12}{'zero u':>12}"
+              f"{'true/flipped':>14}")
+        print("\n".join(flips))
 
 
 if __name__ == "__main__":

@@ -34,10 +34,14 @@ def mirror_dir() -> Path:
 
 @pytest.fixture
 def definitions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    """A private copy of ``datasets/`` whose configs a test may edit; returns a writer function."""
+    """A private copy of ``datasets/`` whose configs a test may edit, in place of the built-in folder.
+
+    It replaces the built-in definitions (``DYNFM_BUILTIN_DATASETS``) rather than adding to them:
+    the registry is additive, and the same id in two folders is an error."""
     import shutil
 
     root = tmp_path / "defs"
     shutil.copytree(REPO / "datasets", root, ignore=shutil.ignore_patterns("*.png", "v*"))
-    monkeypatch.setenv("DYNFM_DATASETS", str(root))
+    monkeypatch.setenv("DYNFM_BUILTIN_DATASETS", str(root))
+    monkeypatch.delenv("DYNFM_DATASETS", raising=False)
     return root

@@ -25,3 +25,34 @@ def test_unknown_dataset_is_one_clear_line(capsys: pytest.CaptureFixture) -> Non
     assert main(["datasets", "info", "no-such-set"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("dynfm: error: unknown dataset 'no-such-set'; known: ") and err.count("\n") == 1
+
+
+def test_bench_help_lists_every_built_in_model_and_protocol(capsys: pytest.CaptureFixture) -> None:
+    from pathlib import Path
+
+    from dynfm.models.registry import BUILTINS
+
+    protocols = sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "benchmark").glob("*.yaml"))
+    for cmd in (["bench", "run"], ["bench", "plan"]):
+        with pytest.raises(SystemExit):
+            main([*cmd, "--help"])
+        out = " ".join(capsys.readouterr().out.split())
+        missing = [m for m in BUILTINS if f"{m} (" not in out] + [p for p in protocols if p not in out]
+        assert not missing, f"`dynfm {' '.join(cmd)} --help` does not name {missing}"
+
+
+def test_group_help_names_only_subcommands_that_exist(capsys: pytest.CaptureFixture) -> None:
+    import re
+
+    from dynfm.cli import build_parser
+
+    parser = build_parser()
+    groups = next(a for a in parser._actions if a.dest == "group")
+    for name, gp in groups.choices.items():
+        sub = next(a for a in gp._actions if a.dest == "command")
+        listed = re.search(r"\(([a-z, -]+)\)$", gp.description).group(1).split(", ")
+        assert listed == list(sub.choices), name
+    with pytest.raises(SystemExit):
+        main(["datasets", "--help"])
+    first = capsys.readouterr().out.split("positional arguments")[0]  # the description line
+    assert "fetch" not in first and "inspect" not in first and "import" in first

@@ -110,3 +110,72 @@ def test_a_split_that_comes_out_empty_is_an_error(definitions: Path) -> None:
     (folder / "config.yaml").write_text(yaml.safe_dump(cfg))
     with pytest.raises(DataError, match=r"split\(s\) \['val'\] came out empty"):
         build_dataset("tiny", progress=False)
+
+
+# ----------------------------------------------------------------------------- the cache key
+def _old_format(folder: Path) -> None:
+    """Make a built folder look like one built before v1 was published: the manifest repeated
+    ``upstream`` inside ``generator.config`` (the cause of the small presets' drift), no build.key."""
+    import json
+
+    from dynfm.data.build import BUILD_KEY
+    from dynfm.data.manifest import MANIFEST, dumps
+
+    m = json.loads((folder / MANIFEST).read_text())
+    m["generator"]["config"]["upstream"] = m["upstream"]
+    (folder / MANIFEST).write_text(dumps(m) + "\n")
+    (folder / BUILD_KEY).unlink()
+
+
+def test_a_build_by_older_code_is_rebuilt_not_served(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mirror_dir: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from dynfm.data import api, cache
+    from dynfm.data.build import BUILD_KEY
+    from dynfm.data.manifest import Manifest
+    from dynfm.data.registry import resolve
+
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "home"))
+    spec = "cartpole-ip02-hw"
+    published = Manifest.load(resolve(spec).published_manifest_for("small")).sha256
+    first = build_dataset(spec, preset="small", progress=False)
+    folder = cache.dataset_dir(spec, "v1", "small")
+    assert first.sha256 == published and (folder / BUILD_KEY).exists()
+    _old_format(folder)
+    stale = Manifest.load(folder / "manifest.json").sha256
+    assert stale != published
+    with pytest.raises(FileNotFoundError, match="is stale"):
+        api.open_manifest(spec, preset="small", build=False)
+    again = api.open_manifest(spec, preset="small", progress=False)  # rebuilds instead of serving it
+    assert again.sha256 == published
+    assert "cached build is stale (it has no build.key" in capsys.readouterr().err
+
+
+def test_a_changed_key_rebuilds_and_a_published_manifest_is_served_without_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    import json
+
+    from dynfm.data import cache
+    from dynfm.data.build import BUILD_KEY, build_key
+
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "home"))
+    spec = "cartpole-fixed-zero"
+    built = build_dataset(spec, preset="small", progress=False)
+    folder = cache.dataset_dir(spec, "v1", "small")
+    key = json.loads((folder / BUILD_KEY).read_text())
+    from dynfm.data.registry import resolve
+
+    assert key == build_key(resolve(spec).resolved_config("small"))
+    assert "dynfm.data.builders.cartpole_sim" in key["code_modules"] and "dynfm.systems.cartpole" in key["code_modules"]
+    # a manifest equal to the published one is that version: served, its key refreshed
+    (folder / BUILD_KEY).unlink()
+    assert build_dataset(spec, preset="small", progress=False).sha256 == built.sha256
+    assert (folder / BUILD_KEY).exists() and "stale" not in capsys.readouterr().err
+    # a key of other code, on a manifest that is not the published one: rebuilt
+    manifest = folder / "manifest.json"
+    manifest.write_text(manifest.read_text().replace('"preset": "small"', '"preset": "small" '))
+    key["code_sha256"] = "0" * 64
+    (folder / BUILD_KEY).write_text(json.dumps(key))
+    assert build_dataset(spec, preset="small", progress=False).sha256 == built.sha256
+    assert "stale (changed: code)" in capsys.readouterr().err

@@ -261,3 +261,47 @@ def test_resume_on_a_rebuilt_dataset_is_refused(tmp_path: Path, monkeypatch: pyt
     monkeypatch.setitem(test_harness_toys.VERSIONS, "toy-a@v1", "a1-rebuilt")
     with pytest.raises(ValueError, match="manifest sha256 .* but the current manifest has sha256"):
         run(tmp_path, "Good")
+
+
+FAILS = '''
+class FailsToFit:
+    name = "fails"
+
+    def fit(self, train, val, *, seed):
+        raise RuntimeError("deliberately broken")
+
+    def predict(self, x_ctx, u_ctx, u_future):
+        return x_ctx[:, -1:].repeat(u_future.shape[1], axis=1)
+'''
+
+
+def test_a_rerun_of_a_folder_with_failed_runs_names_them_and_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Not "nothing new" with exit 0: the failed runs and the command that retries them."""
+    from dynfm.cli import main
+
+    (tmp_path / "m.py").write_text(FAILS)
+    proto = tmp_path / "tiny.yaml"
+    proto.write_text("name: tiny\nc: 8\nm: 8\nfractions: [1.0]\nrepeats: 1\n"
+                     "datasets:\n  - {id: cartpole-random-pink@v1, preset: small, max_test_windows: 8}\n")
+    argv = ["bench", "run", "--model", f"{tmp_path / 'm.py'}:FailsToFit", "--protocol", str(proto),
+            "--results-dir", str(tmp_path / "results"), "--no-progress"]
+    assert main(argv) == 1
+    capsys.readouterr()
+    assert main(argv) == 1  # the rerun runs nothing, and says why the folder is not done
+    out = capsys.readouterr().out
+    assert "0 already done" not in out and "nothing new" in out
+    assert "1 run(s) failed: cartpole-random-pink@v1+small f=1 r=0: fit: RuntimeError: deliberately broken" in out
+    assert f"retry them after a fix: dynfm bench run --model {tmp_path / 'm.py'}:FailsToFit --protocol {proto}" in out
+    assert "--retry-failed" in out
+
+
+def test_submission_n_params_agrees_with_the_records(tmp_path: Path) -> None:
+    summary, _ = run(tmp_path, "Good")
+    path = tmp_path / "results" / "good" / "submission.yaml"
+    assert "n_params: 2\n" in path.read_text() and "n_params: 2 (from the records)" in str(summary)
+    path.write_text(path.read_text().replace("n_params: 2", "n_params: 5"))  # the user's value is kept ...
+    summary, _ = run(tmp_path, "Good")
+    assert "n_params: 5" in path.read_text()
+    assert "field 'n_params' is 5 but the records count 2 parameters" in str(summary)  # ... and questioned

@@ -266,3 +266,54 @@ def test_budget_study_table_puts_the_base_protocol_row_under_a_changed_budget() 
         "| `persistence` (ft-budget: no training) | reference | 0.001 [0.001, 0.001] |",
     ]
     assert front_page.budget_table(quick, protocols, "ft-budget", "quick") is None
+
+
+# ----------------------------------------------------------------------------- fev-style statistics, exclusions
+def test_ranking_has_win_rate_and_skill_with_intervals_in_md_csv_and_html(board) -> None:  # noqa: ANN001
+    res, _ = board
+    readme = (res.out / "README.md").read_text()
+    head = next(line for line in readme.splitlines() if line.startswith("| # | model |"))
+    assert "| win rate [95 % CI] | skill vs lr [95 % CI] |" in head
+    row = next(line for line in readme.splitlines() if re.match(r"\| 1 \| ", line))
+    assert re.search(r"\| -?\d\.\d\d \[-?\d\.\d\d, -?\d\.\d\d\] \| -?\d\.\d\d \[-?\d\.\d\d, -?\d\.\d\d\] \|$", row), row
+    assert "percentile bootstrap, 1000 resamples (seed 0)" in readme and "not per test window" in readme
+    with open(res.out / "leaderboard.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    lr = [r for r in rows if r["model"] == "lr"]
+    assert lr and all(float(r["skill_score"]) == 0.0 for r in lr)
+    assert all(r["win_rate"] == "" for r in rows if r["kind"] == "reference")
+    page = (res.out / "index.html").read_text()
+    assert "<th>win rate [95 % CI]</th>" in page and "seed 0" in page
+
+
+def test_a_refused_cell_is_left_out_and_listed_the_rest_is_ranked(
+    board, tmp_path: Path  # noqa: ANN001
+) -> None:
+    import json
+    import shutil
+
+    _, results = board
+    mine = tmp_path / "results"
+    shutil.copytree(results, mine)
+    path = mine / "st" / "results.jsonl"
+    recs = [json.loads(x) for x in path.read_text().splitlines()]
+    recs[0]["dataset_sha256"] = "e" * 64
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    res = build_leaderboard(mine, tmp_path / "lb", current_sha=toy_sha, make_plots=False)
+    assert [(f, p) for f, p, _ in res.exclusions()] == [("st", "toy")]
+    assert "left out 1: st (toy)" in str(res)
+    readme = (tmp_path / "lb" / "README.md").read_text()
+    assert "## Left out" in readme and "| st | toy |" in readme and "e" * 64 in readme
+    assert "| st |" not in readme.split("## Left out")[0]
+    assert "Left out" in (tmp_path / "lb" / "index.html").read_text()
+
+
+def test_nothing_is_written_when_everything_is_refused(board, tmp_path: Path) -> None:  # noqa: ANN001
+    from dynfm.cli import main
+
+    _, results = board
+    out = tmp_path / "lb"
+    res = build_leaderboard(results, out, current_sha=lambda s, p: "0" * 64, make_plots=False)
+    assert res.nothing_written and not out.exists()
+    assert main(["leaderboard", "build", "--results-dir", str(results), "--out", str(out), "--no-plots"]) == 1
+    assert not out.exists()

@@ -182,18 +182,121 @@ def test_zero_shot_pretrained_on_an_evaluated_dataset_is_refused(
 def test_validate_cli(built: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     import argparse
 
-    from dynfm.harness import runner
-    from dynfm.leaderboard import cli
+    from dynfm.leaderboard import cli, validate
 
     bench, results = built
     monkeypatch.setenv("DYNFM_BENCHMARK", str(bench))
-    monkeypatch.setattr(runner, "current_dataset_sha256", toy_sha)
+    monkeypatch.setattr(validate, "published_sha256", toy_sha)
     parser = argparse.ArgumentParser()
     cli.register(parser.add_subparsers())
     args = parser.parse_args(["validate", str(results)])
     assert args.func(args) == 0
     assert capsys.readouterr().out.count(": valid (") == 6
-    monkeypatch.setattr(runner, "current_dataset_sha256", lambda s, p: toy_sha(s, p, salt="v2"))
+    monkeypatch.setattr(validate, "published_sha256", lambda s, p: toy_sha(s, p, salt="v2"))
     args = parser.parse_args(["validate", str(results / "lr")])
     assert args.func(args) == 1
     assert "refused" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- the grain of refusal
+def _two_protocols(sub: Path, bench: Path) -> str:
+    """Give the folder a second protocol cell: a copy of toy.yaml under another name, same records."""
+    from dynfm.harness.protocol import load_protocol
+
+    text = (bench / "toy.yaml").read_text().replace("name: toy", "name: toy2")
+    (bench / "toy2.yaml").write_text(text)
+    sha2 = load_protocol(bench / "toy2.yaml").sha256
+    recs = lines(sub)
+    write_lines(sub, recs + [{**r, "protocol": "toy2", "protocol_sha256": sha2} for r in recs])
+    return sha2
+
+
+@pytest.fixture
+def bench_copy(built: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    bench = tmp_path / "bench"
+    shutil.copytree(built[0], bench)
+    monkeypatch.setenv("DYNFM_BENCHMARK", str(bench))
+    return bench
+
+
+def test_a_stale_record_refuses_its_protocol_cell_only(sub: Path, bench_copy: Path) -> None:
+    _two_protocols(sub, bench_copy)
+    assert check(sub).ok
+    recs = lines(sub)
+    n = len(recs)
+    stale_line = n  # the last record: protocol toy2
+    recs[-1]["dataset_sha256"] = "f" * 64
+    write_lines(sub, recs)
+    rep = check(sub)
+    assert not rep.ok and rep.usable
+    assert rep.refused_protocols == ["toy2"] and sorted(rep.protocols) == ["toy"]
+    assert {r["protocol"] for r in rep.valid_records} == {"toy"} and len(rep.valid_records) == n // 2
+    (msg,) = rep.cell_errors["toy2"]
+    assert f"line {stale_line}: field 'dataset_sha256'" in msg and "f" * 64 in msg and "fix: rebuild" in msg
+    assert "protocol toy2: refused" in str(rep) and "protocol toy: valid" in str(rep)
+
+
+def test_unknown_protocol_sha_names_file_line_and_field(sub: Path) -> None:
+    recs = lines(sub)
+    recs[4]["protocol_sha256"] = "a" * 64
+    write_lines(sub, recs)
+    (msg,) = check(sub).errors
+    assert msg.startswith(f"{sub / 'results.jsonl'}: line 5: field 'protocol_sha256' is {'a' * 64}")
+    assert "fix: " in msg
+
+
+def test_truncated_line_refuses_its_cell_and_every_other_problem_is_still_found(sub: Path, bench_copy: Path) -> None:
+    _two_protocols(sub, bench_copy)
+    recs = lines(sub)
+    recs[0]["mse"] = "bad"  # a toy-protocol problem
+    text = "".join(json.dumps(r) + "\n" for r in recs)
+    (sub / "results.jsonl").write_text(text[:-30])  # the last (toy2) record is cut
+    rep = check(sub)
+    assert sorted(rep.cell_errors) == ["toy", "toy2"], rep.errors
+    assert any(f"line {len(recs)} is cut" in e for e in rep.cell_errors["toy2"])
+    assert any("line 1: field 'mse' has type str" in e for e in rep.cell_errors["toy"])
+
+
+def test_two_checkpoints_in_one_protocol_name_the_lines(sub: Path) -> None:
+    recs = lines(sub)
+    for i, r in enumerate(recs):
+        r["checkpoint_sha256"] = "1" * 64 if i < 3 else "2" * 64
+    write_lines(sub, recs)
+    (msg,) = check(sub).errors
+    assert "field 'checkpoint_sha256'" in msg and "line 1: 111111111111…" in msg and "line 4: 222222222222…" in msg
+
+
+def test_a_folder_problem_refuses_the_whole_folder(sub: Path) -> None:
+    raw = yaml.safe_load((sub / "submission.yaml").read_text())
+    raw["kind"] = "bogus"
+    (sub / "submission.yaml").write_text(yaml.safe_dump(raw))
+    rep = check(sub)
+    assert not rep.usable and rep.valid_records == [] and "refused" in str(rep)
+
+
+def test_dataset_without_a_published_manifest_names_the_fix(sub: Path) -> None:
+    rep = check(sub, current_sha=lambda spec, preset: None)
+    assert any("has no published manifest" in e and "field 'dataset_sha256'" in e for e in rep.errors)
+
+
+# ----------------------------------------------------------------------------- the committed leaderboard
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_every_committed_results_folder_validates_with_nothing_built(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """CI's gate (as fev's submission test): a pull request that adds or breaks a submission fails here.
+
+    An empty DYNFM_HOME: validation reads only the repository's published manifests and protocols."""
+    from dynfm.cli import main
+
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "empty-home"))
+    monkeypatch.delenv("DYNFM_BENCHMARK", raising=False)
+    monkeypatch.chdir(REPO)
+    rc = main(["leaderboard", "validate", "leaderboard/results"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    n = len(find_submissions(REPO / "leaderboard" / "results"))
+    assert out.count(": valid (") == n and f"validated {n} results folder(s)" in out
+    assert not (tmp_path / "empty-home" / "datasets").exists()  # nothing was built

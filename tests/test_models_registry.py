@@ -1,4 +1,4 @@
-"""All ten built-ins through `dynfm.models.get` and the Predictor interface; spec resolution; configs."""
+"""Every built-in through `dynfm.models.get` and the Predictor interface; spec resolution; configs."""
 
 from __future__ import annotations
 
@@ -42,11 +42,15 @@ def small():
 FAST = {
     "lr": {},
     "fnn": {"max_epochs": 2, "steps_per_epoch": 5},
+    "lr-paper": {},
+    "fnn-paper": {"max_epochs": 2, "steps_per_epoch": 5},
     "st": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre": {},
     "fm-ft": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre-control": {},
     "fm-ft-control": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "fm-pre-mech": {},
+    "fm-ft-mech": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "persistence": {},
     "parrot": {},
     "oracle": {},
@@ -71,7 +75,7 @@ def test_every_builtin_runs_through_the_predictor_interface(name: str, small, ti
         return
     pred = model.predict(xc, uc, uf)
     assert pred.shape == xf.shape and pred.dtype == np.float32 and np.isfinite(pred).all()
-    if name in ("lr", "fnn", "st") or name.startswith("fm-"):
+    if name in ("lr", "fnn", "lr-paper", "fnn-paper", "st") or name.startswith("fm-"):
         assert model.n_params > 0
 
 

@@ -58,7 +58,7 @@ def test_rebuilding_reproduces_the_published_manifest(dataset_id: str, mirror_di
     assert built.sha256 == published.sha256
 
 
-@pytest.mark.parametrize("dataset_id", ["rkhs-pretrain", "rkhs-control"])
+@pytest.mark.parametrize("dataset_id", ["rkhs-pretrain", "rkhs-control", "rkhs-mech"])
 def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str, tmp_path: Path) -> None:
     """The full corpus takes minutes; its first file (50,000 rows) is rebuilt and compared instead."""
     d = resolve(dataset_id)
@@ -75,4 +75,50 @@ def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str
     first = published.files_of("train")[0]
     assert first["rows"] == len(data)
     assert sha256_file(tmp_path / "first.parquet") == first["sha256"]
-    assert json.loads(data.params[0])["kind"] == "rkhs"
+    assert json.loads(data.params[0])["kind"] == cfg["builder"]  # "rkhs" or "rkhs-mech"
+
+
+def _protocol_presets() -> list[tuple[str, str]]:
+    """(dataset id, preset) of every preset a committed protocol (benchmark/*.yaml) uses."""
+    from dynfm.harness.protocol import load_protocol
+
+    used = set()
+    for path in sorted((REPO / "benchmark").glob("*.yaml")):
+        for d in load_protocol(path).datasets:
+            if d.preset:
+                used.add((d.id.split("@")[0], d.preset))
+    return sorted(used)
+
+
+PRESETS = _protocol_presets()
+
+
+def test_some_committed_protocol_uses_presets() -> None:
+    assert ("cartpole-hw", "small") in PRESETS and len(PRESETS) >= 5
+
+
+@pytest.mark.parametrize(("dataset_id", "preset"), PRESETS)
+def test_every_preset_a_protocol_uses_is_published(dataset_id: str, preset: str) -> None:
+    """Results on presets (smoke, CI) validate against these, with nothing built."""
+    d = resolve(dataset_id)
+    path = d.published_manifest_for(preset)
+    assert path == REPO / "datasets" / dataset_id / d.version / "presets" / preset / "manifest.json"
+    m = Manifest.load(path)
+    assert m.data["dataset_id"] == dataset_id and m.data["version"] == d.version and m.data["preset"] == preset
+    assert "upstream" not in m.data["generator"]["config"]  # stored once, at the top level
+    rows = m.data["summary"]["rows"]
+    for split in m.data["splits"]:
+        assert len(m.split_ids(split)) == rows[split] == sum(f["rows"] for f in m.files_of(split))
+
+
+@pytest.mark.parametrize(("dataset_id", "preset"), PRESETS)
+def test_rebuilding_a_preset_reproduces_its_published_manifest(
+    dataset_id: str, preset: str, mirror_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """In a fresh cache, so that no earlier build (of older code) can stand in for this one."""
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "home"))
+    d = resolve(dataset_id)
+    built = build_dataset(dataset_id, preset=preset, progress=False)
+    published = Manifest.load(d.published_manifest_for(preset))
+    assert [f["sha256"] for f in built.data["files"]] == [f["sha256"] for f in published.data["files"]]
+    assert built.sha256 == published.sha256

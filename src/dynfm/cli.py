@@ -1,8 +1,10 @@
 """The `dynfm` command line: one subcommand group per layer, each registered by its own module.
 
 Every module below exposes ``register(subparsers)``, which adds its commands and sets
-``func(args) -> int`` on each. Errors of the library (`DataError`, `ValueError`, `KeyError`,
-`FileNotFoundError`) are printed as one line naming the file and field, with exit code 2.
+``func(args) -> int`` on each. A group's help names its subcommands from what was registered,
+so ``dynfm --help`` and ``dynfm datasets --help`` never list a subcommand that does not exist.
+Errors of the library (`DataError`, `ValueError`, `KeyError`, `FileNotFoundError`) are printed as
+one line naming the file and field, with exit code 2.
 """
 
 from __future__ import annotations
@@ -13,11 +15,11 @@ import sys
 
 from dynfm import __version__
 
-# (group, help, modules that register commands into the group)
+# (group, help, modules that register commands into the group); the subcommands are appended
 GROUPS: list[tuple[str, str, list[str]]] = [
-    ("datasets", "list, build, fetch, verify, inspect, export and import datasets", ["dynfm.data.cli"]),
+    ("datasets", "the dataset registry, the cache and your own recordings", ["dynfm.data.cli"]),
     ("train", "pretrain and fine-tune the foundation transformer", ["dynfm.training.cli"]),
-    ("bench", "run a benchmark protocol on a model", ["dynfm.harness.cli"]),
+    ("bench", "benchmark protocols on a model", ["dynfm.harness.cli"]),
     ("leaderboard", "validate submissions and build the leaderboard", ["dynfm.leaderboard.cli"]),
     (
         "plot",
@@ -39,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub = gp.add_subparsers(dest="command", metavar="SUBCOMMAND")
         for mod in modules:
             importlib.import_module(mod).register(sub)
+        text = f"{help_text} ({', '.join(sub.choices)})"
+        gp.description = text
+        groups._choices_actions[-1].help = text  # the line of this group in `dynfm --help`
         gp.set_defaults(func=lambda args, gp=gp: (gp.print_help(), 1)[1])
     return parser
 

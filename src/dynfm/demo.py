@@ -4,8 +4,15 @@
    upstream) and prints each one's summary;
 2. runs the smoke protocol live for four models that need no long training (persistence, lr,
    parrot and the shipped fm-pre checkpoint), into ``runs/demo/`` (a rerun resumes);
-3. rebuilds the leaderboard (``leaderboard/``) and the README's results block from the
-   committed results.
+3. validates the committed results (``leaderboard/results/``) against the published manifests
+   and protocols, renders the leaderboard and the README's results block from them into
+   ``runs/demo/`` and says whether they reproduce the committed ``leaderboard/`` and README
+   byte for byte.
+
+The demo never writes a tracked file: on a fresh clone ``git status`` is clean after it. If the
+committed results cannot be validated it exits non-zero with the reasons, instead of rendering
+a board that silently lacks them. Publishing the board is `dynfm leaderboard build --readme
+README.md` (``make publish``), a maintainer's step.
 """
 
 from __future__ import annotations
@@ -55,16 +62,51 @@ def step_benchmark() -> None:
             raise SystemExit(f"demo: bench run --model {model} failed with exit code {rc}")
 
 
-def step_leaderboard() -> None:
-    """Rebuild the committed leaderboard from the committed results (seconds)."""
+def step_leaderboard(out: Path | None = None) -> list[str]:
+    """Validate the committed results and render the board from them into ``out`` (seconds).
+
+    Returns the committed files the rendering does not reproduce (empty: the committed board is
+    what the committed results give). Raises SystemExit when a results folder or protocol cell is
+    refused (``--strict``): the reasons are printed, nothing is written."""
+    import shutil
+
     from dynfm.cli import main as cli
 
-    print("== 3. leaderboard, rebuilt from leaderboard/results/ ==")
+    out = out or REPO / "runs" / "demo"
+    board = out / "leaderboard"
+    print(f"== 3. leaderboard: validate leaderboard/results/, render into {_rel(board)}/ ==")
+    out.mkdir(parents=True, exist_ok=True)
+    readme = out / "README.md"
+    shutil.copyfile(REPO / "README.md", readme)
     rc = cli(["leaderboard", "build", "--results-dir", str(REPO / "leaderboard" / "results"),
-              "--out", str(REPO / "leaderboard"), "--readme", str(REPO / "README.md")])
+              "--out", str(board), "--readme", str(readme), "--strict"])
     if rc != 0:
-        raise SystemExit(f"demo: leaderboard build failed with exit code {rc}")
-    print(f"  open {REPO / 'leaderboard' / 'index.html'}")
+        raise SystemExit(
+            f"demo: the committed results in {_rel(REPO / 'leaderboard' / 'results')}/ do not validate (reasons "
+            "above); nothing was rendered and no tracked file was touched. Check them with "
+            "`dynfm leaderboard validate leaderboard/results`."
+        )
+    differ = []
+    for name in ("README.md", "leaderboard.csv", "index.html"):
+        mine, committed = board / name, REPO / "leaderboard" / name
+        if not committed.exists() or mine.read_bytes() != committed.read_bytes():
+            differ.append(f"leaderboard/{name}")
+    if readme.read_bytes() != (REPO / "README.md").read_bytes():  # the copy differs only if its block does
+        differ.append("README.md (results block)")
+    if differ:
+        print(f"  the committed {', '.join(differ)} differ from what the committed results give: a maintainer "
+              "runs `dynfm leaderboard build --readme README.md` to publish them")
+    else:
+        print("  reproduces the committed leaderboard/ and README results block byte for byte")
+    print(f"  open {board / 'index.html'}")
+    return differ
+
+
+def _rel(p: Path) -> str:
+    try:
+        return str(p.relative_to(REPO))
+    except ValueError:
+        return str(p)
 
 
 def main(argv: list[str] | None = None) -> int:

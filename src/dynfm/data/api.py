@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dynfm.data import cache, parquet
-from dynfm.data.build import build_dataset
+from dynfm.data.build import build_dataset, cached_manifest
 from dynfm.data.manifest import MANIFEST, Manifest
 from dynfm.data.registry import card_header, resolve
 from dynfm.data.trajectory import DataError, TrajectorySet
@@ -16,13 +16,19 @@ _BASE_COLUMNS = ("traj_id", "x", "u", "dt", "params")
 def open_manifest(
     spec: str, *, preset: str | None = None, build: bool = True, mirror: str | None = None, progress: bool = True
 ) -> Manifest:
-    """The manifest of a built dataset; builds (or fetches and processes) it when missing."""
+    """The manifest of a built dataset; builds (or fetches and processes) it when missing or stale.
+
+    A cached build made by other code (see `dynfm.data.build.cached_manifest`) is never served:
+    results computed on it would name a manifest that nobody else can reproduce."""
     d = resolve(spec)
     out = cache.dataset_dir(d.id, d.version, preset)
-    if (out / MANIFEST).exists():
-        return Manifest.load(out / MANIFEST)
+    current = cached_manifest(d, preset)
+    if current is not None:
+        return current
     if not build:
-        raise FileNotFoundError(f"{out / MANIFEST}: {d.spec} is not built; run `dynfm datasets build {d.spec}`")
+        state = "is stale (built by other code)" if (out / MANIFEST).exists() else "is not built"
+        flag = f" --preset {preset}" if preset else ""
+        raise FileNotFoundError(f"{out / MANIFEST}: {d.spec}{flag} {state}; run `dynfm datasets build {d.spec}{flag}`")
     return build_dataset(d.spec, preset=preset, mirror=mirror, progress=progress)
 
 

@@ -16,7 +16,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from dynfm.data.registry import list_datasets
+    """Every definition of every searched folder, with where it comes from (built-in, $DYNFM_DATASETS, user)."""
+    from dynfm.data.registry import definitions_roots, list_datasets, origin_of, user_root
 
     rows = []
     for d in list_datasets():
@@ -27,13 +28,20 @@ def cmd_list(args: argparse.Namespace) -> int:
                 d.config.get("source", ""),
                 ",".join(d.presets) or "-",
                 ",".join(sorted(built)) or "-",
+                origin_of(d),
                 d.config.get("title", ""),
             )
         )
-    w = [max(len(r[i]) for r in rows + [("id", "source", "presets", "built", "")]) for i in range(4)]
-    print(f"{'id':<{w[0]}}  {'source':<{w[1]}}  {'presets':<{w[2]}}  {'built':<{w[3]}}  title")
-    for r in rows:
-        print(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]:<{w[3]}}  {r[4]}")
+    head = ("id", "source", "presets", "built", "from", "title")
+    w = [max(len(r[i]) for r in [*rows, head]) for i in range(5)]
+    for r in [head, *rows]:
+        print("  ".join(f"{r[i]:<{w[i]}}" for i in range(5)) + f"  {r[5]}")
+    print("\ndefinitions folders (searched together; an id may appear in one only):")
+    roots = definitions_roots()
+    for r in roots:
+        print(f"  {r.origin:<15} {r.path}")
+    if not any(r.origin == "user" for r in roots):
+        print(f"  {'user':<15} {user_root()} (not created yet: `dynfm datasets import` writes here by default)")
     return 0
 
 
@@ -142,7 +150,10 @@ def cmd_get(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("list", help="the registered datasets and what is built in the cache")
+    p = sub.add_parser(
+        "list",
+        help="the registered datasets, where each definition comes from, and what is built in the cache",
+    )
     p.set_defaults(func=cmd_list)
 
     for name, fn, text in (

@@ -4,6 +4,10 @@ A folder of runs (CSV or Parquet, one run per file) plus a column map (which col
 time, the states, the actions) becomes a dataset definition ``<into>/<id>/{config.yaml,
 README.md}`` using the generic ``recordings`` builder — the same processing, checks and
 split-by-run as the public rigs — and is then built into the cache like any other dataset.
+``<into>`` defaults to the user definitions folder ``$DYNFM_HOME/definitions/``, which the
+registry always searches beside the built-in datasets (a pip-installed user has no checkout to
+write into, and an import must never hide the standard datasets); an id that a built-in or
+``$DYNFM_DATASETS`` folder already defines is refused before anything is written.
 
 Versioning: the definition lists every file with its sha256. Importing again with the same files
 and options changes nothing; a changed file, an added run or a changed option bumps the version
@@ -13,8 +17,10 @@ build time with both hashes.
 
 The column map comes from flags (``--time t --states x,x_dot --actions u``) or a YAML file
 (``--map map.yaml`` with keys ``time``, ``states``, ``actions``, optional ``derive``,
-``unwrap``, ``state_units``, ``action_units``). A map naming a column that a file lacks is an
-error before anything is written, naming the files.
+``unwrap``, ``state_names``, ``state_units``, ``action_names``, ``action_units``). The names and
+units are the dataset's schema — what a transfer protocol compares with the dataset it trains on
+(`dynfm.harness.protocol`); they default to the column names and ``-``. A map naming a column
+that a file lacks is an error before anything is written, naming the files.
 """
 
 from __future__ import annotations
@@ -90,6 +96,12 @@ def column_map(args: argparse.Namespace) -> dict[str, Any]:
         cmap.setdefault("derive", {})[name] = {"from": src}
     if args.unwrap:
         cmap["unwrap"] = _split_list(args.unwrap)
+    for key in ("state_names", "state_units", "action_names", "action_units"):
+        flag = getattr(args, key, None)
+        if flag:
+            cmap[key] = _split_list(flag)
+        elif isinstance(cmap.get(key), str):
+            cmap[key] = _split_list(cmap[key])
     for key in ("time", "states"):
         if not cmap.get(key):
             raise DataError(f"column map: '{key}' is required (--{key} or --map FILE)")
@@ -145,14 +157,26 @@ def make_config(args: argparse.Namespace, folder: Path, runs: list[Path], cmap: 
     if args.cutoff_hz is not None:
         gen["filter"] = {"cutoff_hz": args.cutoff_hz, "order": 4}
     n = len(runs)
+    protocol: dict[str, Any] = {"fractions": [0.02, 0.1, 1.0], "repeats": 20}
     if args.split_by == "folder":
         splits: dict[str, Any] = {"by": "folder", "folders": {"train": "train", "val": "val", "test": "test"}}
+    elif args.split_by == "test":  # a rig only evaluated on (a transfer protocol's test side)
+        splits = {"by": "file", "test": "all"}
+        protocol = {"fractions": [], "repeats": 0}
     else:
         n_test = args.test_runs if args.test_runs is not None else (max(1, round(0.1 * n)) if n >= 3 else 0)
         n_val = args.val_runs if args.val_runs is not None else (max(1, round(0.1 * n)) if n >= 3 else 0)
         splits = {"by": "run", "val_runs": n_val, "test_runs": n_test}
-    units = cmap.get("state_units") or ["-"] * len(states)
-    aunits = cmap.get("action_units") or ["-"] * max(1, len(actions))
+    names = list(cmap.get("state_names") or states)
+    units = list(cmap.get("state_units") or ["-"] * len(states))
+    anames = list(cmap.get("action_names") or actions or ["none"])
+    aunits = list(cmap.get("action_units") or ["-"] * max(1, len(actions)))
+    for key, got, want in (("state_names", names, len(states)), ("state_units", units, len(states)),
+                           ("action_names", anames, max(1, len(actions))),
+                           ("action_units", aunits, max(1, len(actions)))):
+        if len(got) != want:
+            raise DataError(f"column map: '{key}' has {len(got)} entries {got}, but there are {want} "
+                            f"{'states' if key.startswith('state') else 'action channels'}")
     cfg = {
         "id": args.id,
         "builder": "recordings",
@@ -161,14 +185,14 @@ def make_config(args: argparse.Namespace, folder: Path, runs: list[Path], cmap: 
         "has_simulator": False,
         "schema": {
             "L": args.L, "d_x": len(states), "d_u": max(1, len(actions)),
-            "state_names": list(states), "state_units": list(units),
-            "action_names": list(actions) or ["none"], "action_units": list(aunits),
+            "state_names": names, "state_units": units,
+            "action_names": anames, "action_units": aunits,
         },
         "generator": gen,
         "splits": splits,
         "runs_per_shard": 100,
         "seed": args.seed,
-        "protocol": {"fractions": [0.02, 0.1, 1.0], "repeats": 20},
+        "protocol": protocol,
     }
     Processing.from_config(cfg)  # fail now, not at build time
     return cfg
@@ -223,21 +247,21 @@ def run_import(args: argparse.Namespace) -> int:
     cmap = column_map(args)
     check_columns(folder, runs, cmap)
     cfg = make_config(args, folder, runs, cmap)
-    from dynfm.data.registry import definitions_root
+    from dynfm.data.manifest import write_text_atomic
+    from dynfm.data.registry import definitions_roots, user_root
 
-    root = Path(args.into).expanduser() if args.into else definitions_root()
+    root = Path(args.into).expanduser() if args.into else user_root()
     target = root / args.id
+    _refuse_shadowing(root, args.id, definitions_roots())
     version, changed = _version_for(target, cfg)
     out = {"id": cfg["id"], "version": version, **{k: v for k, v in cfg.items() if k != "id"}}
-    target.mkdir(parents=True, exist_ok=True)
     if changed:
-        tmp = target / "config.yaml.tmp"
-        tmp.write_text(
+        write_text_atomic(
+            target / "config.yaml",
             "# Written by `dynfm datasets import`; re-run the import to change it (a change is a new version).\n"
-            + yaml.safe_dump(out, sort_keys=False), encoding="utf-8",
+            + yaml.safe_dump(out, sort_keys=False),
         )
-        os.replace(tmp, target / "config.yaml")
-        (target / "README.md").write_text(card_text(cfg, len(runs)), encoding="utf-8")
+        write_text_atomic(target / "README.md", card_text(cfg, len(runs)))
         print(f"wrote {target / 'config.yaml'} ({args.id}@{version}, {len(runs)} runs)")
     else:
         print(f"{args.id}@{version} unchanged ({len(runs)} runs, same checksums and options)")
@@ -246,27 +270,48 @@ def run_import(args: argparse.Namespace) -> int:
     return _build(root, f"{args.id}@{version}", target / version, args)
 
 
+def _refuse_shadowing(root: Path, dataset_id: str, roots: list[Any]) -> None:
+    """An id defined in another searched folder is refused now: the registry would refuse it later."""
+    for r in roots:
+        if r.path.resolve() != root.resolve() and (r.path / dataset_id / "config.yaml").exists():
+            raise DataError(
+                f"--id {dataset_id}: {r.path / dataset_id / 'config.yaml'} ({r.origin}) already defines this id; "
+                f"importing it into {root} would define it twice: choose another --id"
+            )
+
+
+def _searched(root: Path) -> bool:
+    from dynfm.data.registry import definitions_roots
+
+    return any(r.path.resolve() == root.resolve() for r in definitions_roots())
+
+
 def _build(root: Path, spec: str, publish: Path, args: argparse.Namespace) -> int:
     from dynfm.data.build import build_dataset
+    from dynfm.data.registry import ENV_DEFINITIONS
 
-    old = os.environ.get("DYNFM_DATASETS")
-    os.environ["DYNFM_DATASETS"] = str(root)
+    old = os.environ.get(ENV_DEFINITIONS)
+    searched = _searched(root)
+    if not searched:  # an --into folder nobody searches yet: search it for this build only
+        os.environ[ENV_DEFINITIONS] = os.pathsep.join(p for p in (old, str(root)) if p)
     try:
         m = build_dataset(spec, progress=not args.quiet)
     finally:
         if old is None:
-            os.environ.pop("DYNFM_DATASETS", None)
+            os.environ.pop(ENV_DEFINITIONS, None)
         else:
-            os.environ["DYNFM_DATASETS"] = old
+            os.environ[ENV_DEFINITIONS] = old
     publish.mkdir(parents=True, exist_ok=True)
-    if not (publish / "manifest.json").exists():
-        shutil.copyfile(m.path, publish / "manifest.json")
+    if not (publish / "manifest.json").exists():  # temp + rename: never half a published manifest
+        tmp = publish / f".manifest.json.{os.getpid()}.tmp"
+        shutil.copyfile(m.path, tmp)
+        os.replace(tmp, publish / "manifest.json")
     summary = copy.deepcopy(m.data.get("summary", {}))
     rows = ", ".join(f"{k} {v}" for k, v in summary.get("rows", {}).items())
     counts = ", ".join(f"{k} {v}" for k, v in sorted(summary.get("counts", {}).items()) if v)
     print(f"built {spec}: {rows}\n  counts: {counts}\n  manifest {m.path}")
-    if str(root) != os.environ.get("DYNFM_DATASETS", ""):
-        print(f"  load it with DYNFM_DATASETS={root} (definitions folder)")
+    if not searched:
+        print(f"  {root} is not searched: add it to {ENV_DEFINITIONS} to use {spec} (os.pathsep-separated list)")
     return 0
 
 
@@ -280,20 +325,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--derive", action="append", default=None, metavar="NAME=COLUMN",
                    help="a state estimated as the filtered difference of COLUMN (needs --cutoff-hz)")
     p.add_argument("--unwrap", default=None, help="angle columns unwrapped inside each window")
+    p.add_argument("--state-names", default=None,
+                   help="schema names of the states, comma-separated (default: the column names)")
+    p.add_argument("--state-units", default=None, help="units of the states, comma-separated, e.g. m,m/s,rad,rad/s")
+    p.add_argument("--action-names", default=None, help="schema names of the actions (default: the column names)")
+    p.add_argument("--action-units", default=None, help="units of the actions, comma-separated, e.g. N")
     p.add_argument("--L", type=int, default=64, help="window length in samples (default 64)")
     p.add_argument("--stride", type=int, default=32, help="window stride in samples (default 32)")
     p.add_argument("--skip-rows", type=int, default=0, help="rows skipped at the start of every run")
     p.add_argument("--resample-factor", type=int, default=1, help="keep every k-th sample after an anti-alias filter")
     p.add_argument("--cutoff-hz", type=float, default=None, help="low-pass cut-off for resampling and --derive")
     p.add_argument("--gap-tolerance", type=float, default=0.5, help="a step this far from the median is a gap")
-    p.add_argument("--split-by", choices=["run", "folder"], default="run",
-                   help="run: seeded permutation of runs; folder: sub-folders train/, val/, test/")
+    p.add_argument("--split-by", choices=["run", "folder", "test"], default="run",
+                   help="run: seeded permutation of runs; folder: sub-folders train/, val/, test/; "
+                        "test: every run is a test run (a rig you only evaluate on, e.g. with a transfer protocol)")
     p.add_argument("--val-runs", type=int, default=None, help="validation runs (default 10%%)")
     p.add_argument("--test-runs", type=int, default=None, help="test runs (default 10%%)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run permutation and fraction subsets")
     p.add_argument("--title", default=None, help="one-line description for the card")
     p.add_argument("--into", default=None,
-                   help="definitions folder (default: $DYNFM_DATASETS or the checkout's datasets/)")
+                   help="definitions folder (default: $DYNFM_HOME/definitions, always searched)")
     p.add_argument("--no-build", action="store_true", help="write the definition only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -166,6 +166,40 @@ class TrajectorySet:
             }
         )
 
+    def to_pandas(self, *, split: str | None = None):  # -> pandas.DataFrame
+        """Long format, the way analysts work: one row per (trajectory, step).
+
+        Columns: ``id``, ``step``, ``t`` (``step * dt``, seconds from the window's start), ``dt``,
+        one column per state and per action — named by the dataset schema (``x``, ``theta``, …;
+        ``x0…``/``u0…`` for a user's arrays) and prefixed ``u_`` where an action name repeats a
+        state name — and ``split`` (``split=`` or the set's ``meta["split"]``). Per-trajectory
+        columns of ``extra`` that are scalars (``source_file``, ``start_index``, …) are repeated on
+        every row of their trajectory. pandas is imported here, not by the data layer."""
+        import pandas as pd
+
+        n, length = len(self), self.L
+        schema = self.meta.get("schema") or {}
+        xs = list(schema.get("state_names") or [])
+        us = list(schema.get("action_names") or [])
+        if len(xs) != self.d_x:
+            xs = [f"x{i}" for i in range(self.d_x)]
+        if len(us) != self.d_u:
+            us = [f"u{i}" for i in range(self.d_u)]
+        us = [f"u_{a}" if a in xs or a in ("id", "step", "t", "dt", "split") else a for a in us]
+        steps = np.tile(np.arange(length, dtype=np.int64), n)
+        dt = np.repeat(self.dt.astype(np.float64), length)
+        cols: dict[str, Any] = {"id": np.repeat(self.ids, length), "step": steps, "t": steps * dt, "dt": dt}
+        for j, name in enumerate(xs):
+            cols[name] = self.x[:, :, j].reshape(-1)
+        for j, name in enumerate(us):
+            cols[name] = self.u[:, :, j].reshape(-1)
+        for k, v in self.extra.items():
+            arr = np.asarray(v)
+            if arr.ndim == 1 and arr.shape[0] == n and k not in cols:
+                cols[k] = np.repeat(arr, length)
+        cols["split"] = split if split is not None else str(self.meta.get("split", ""))
+        return pd.DataFrame(cols)
+
     def __repr__(self) -> str:
         name = self.dataset or "arrays"
         return f"TrajectorySet({name}, N={len(self)}, L={self.L}, d_x={self.d_x}, d_u={self.d_u})"

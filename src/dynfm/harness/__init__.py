@@ -3,7 +3,7 @@
 from dynfm.harness.metrics import score
 from dynfm.harness.model_spec import resolve_model
 from dynfm.harness.protocol import Protocol, load_protocol
-from dynfm.harness.results_file import ResultsFile
+from dynfm.harness.results_file import ResultsFile, load_results
 from dynfm.harness.runner import run_benchmark
 from dynfm.harness.submission import Submission, load_submission
 
@@ -12,6 +12,7 @@ __all__ = [
     "ResultsFile",
     "Submission",
     "load_protocol",
+    "load_results",
     "load_submission",
     "resolve_model",
     "run_benchmark",

@@ -2,18 +2,36 @@
 
 ``dynfm bench run --model SPEC --protocol smoke`` writes
 ``leaderboard/results/<name>/{submission.yaml,results.jsonl}``; a rerun resumes. ``SPEC`` is a
-built-in name (``lr``, ``fnn``, ``st``, ``fm-pre``, ``fm-ft``, ``persistence``, ``parrot``,
-``oracle``), ``path/to/model.py:ClassName``, ``package.module:ClassName`` or an entry point of
-group ``dynfm.models``.
+built-in name, ``path/to/model.py:ClassName``, ``package.module:ClassName`` or an entry point of
+group ``dynfm.models``; ``--protocol`` is a profile name of ``benchmark/`` or the path of a
+protocol file (docs/protocols.md). The help lists the built-in models and protocols from the one
+list of each (`dynfm.models.registry.BUILTINS`, the ``benchmark/`` folder), so it cannot drift.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from dynfm.harness import plan as plan_doc
 from dynfm.harness.submission import KINDS
+
+
+def _catalog() -> str:
+    """The built-in models (with their kinds) and protocols, for ``--help``: from the one list of each."""
+    from dynfm.harness.model_spec import BUILTIN_KINDS, BUILTINS
+    from dynfm.harness.protocol import builtin_protocols
+
+    models = ", ".join(f"{m} ({BUILTIN_KINDS.get(m, 'from-scratch')})" for m in BUILTINS)
+    protos = ", ".join(builtin_protocols()) or "none found (no checkout)"
+    return "\n\n".join(
+        textwrap.fill(t, 96)
+        for t in (
+            f"built-in models: {models}; 'all' runs every one.",
+            f"protocols (benchmark/): {protos}; or the path of a protocol file of your own (docs/protocols.md).",
+        )
+    )
 
 
 def _parse_bool(v: str) -> bool:
@@ -62,12 +80,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             submission_overrides=overrides,
         )
         print(summary)
-        if summary.counts.get("failed"):
+        if summary.failed:  # new failures or old ones a rerun skipped: never "nothing new" with exit 0
             worst = max(worst, 1)
     if worst:
         print(
             "some runs failed: their records say why (status failed, field error); "
-            "fix the model and rerun with --retry-failed",
+            "fix the model and rerun with --retry-failed (the commands above)",
             file=sys.stderr,
         )
     return worst
@@ -76,11 +94,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from dynfm.harness.model_spec import BUILTINS
     from dynfm.harness.plan import plan, render
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol import check_datasets, load_protocol
 
     protocol = load_protocol(args.protocol)
+    check_datasets(protocol)  # an unknown dataset or a mismatched transfer pair names the file and field
     models = list(BUILTINS) if args.model == ["all"] else args.model
-    unknown = sorted(set(models) - set(BUILTINS))
+    unknown = sorted(set(models) - set(BUILTINS))  # the plan times the built-ins' own networks
     if unknown:
         raise ValueError(f"dynfm bench plan: {unknown} are not built-in models ({', '.join(BUILTINS)})")
     print(render(protocol, plan(protocol, models, device=args.device, time_steps=not args.no_timing), args.device))
@@ -89,14 +108,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``plan`` to ``dynfm bench``."""
+    from dynfm.harness.model_spec import BUILTINS
+    from dynfm.harness.protocol import builtin_protocols
+
+    protos = " | ".join(builtin_protocols())
     pl = subparsers.add_parser(
         "plan",
         help="count a protocol's runs and training steps per model and time them on a device",
-        description=plan_doc.__doc__,
+        description=(plan_doc.__doc__ or "") + "\n" + _catalog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    pl.add_argument("--protocol", default="paper", help="smoke | quick | paper | path/to/protocol.yaml (default paper)")
-    pl.add_argument("--model", nargs="+", default=["all"], help="built-in models (default: all)")
+    pl.add_argument("--protocol", default="paper", help=f"{protos} | path/to/protocol.yaml (default paper)")
+    pl.add_argument(
+        "--model", nargs="+", default=["all"], help=f"built-in models: {', '.join(BUILTINS)} (default: all)"
+    )
     pl.add_argument("--device", default="cpu", help="where to time the training steps, e.g. cuda")
     pl.add_argument("--no-timing", action="store_true", help="count only; do not time training steps")
     pl.set_defaults(func=cmd_plan)
@@ -104,15 +129,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "run",
         help="run a benchmark protocol on a model (resumes an interrupted run)",
-        description=__doc__,
+        description=(__doc__ or "") + "\n" + _catalog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--model",
         required=True,
-        help="built-in name, path/to/model.py:Class, package.module:Class, entry point, or 'all' built-ins",
+        help=f"built-in name ({', '.join(BUILTINS)}), path/to/model.py:Class, package.module:Class, entry point, "
+        "or 'all' built-ins",
     )
-    p.add_argument("--protocol", default="smoke", help="smoke | quick | paper | path/to/protocol.yaml (default smoke)")
+    p.add_argument("--protocol", default="smoke", help=f"{protos} | path/to/protocol.yaml (default smoke)")
     p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
     p.add_argument("--engine", choices=("local", "ray"), default="local")
     p.add_argument(

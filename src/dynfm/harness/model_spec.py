@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dynfm.harness.protocol import Protocol
+from dynfm.harness.submission import KIND_MEANING, KINDS, RUNS_AT_ZERO
 from dynfm.models import registry
 from dynfm.models.registry import ModelSpecError
 
@@ -40,11 +41,15 @@ BUILTINS = tuple(registry.BUILTINS)
 BUILTIN_KINDS = {
     "lr": "from-scratch",
     "fnn": "from-scratch",
+    "lr-paper": "from-scratch",
+    "fnn-paper": "from-scratch",
     "st": "from-scratch",
     "fm-pre": "zero-shot",
     "fm-ft": "fine-tuned",
     "fm-pre-control": "zero-shot",
     "fm-ft-control": "fine-tuned",
+    "fm-pre-mech": "zero-shot",
+    "fm-ft-mech": "fine-tuned",
     "persistence": "reference",
     "parrot": "reference",
     "oracle": "reference",
@@ -54,6 +59,8 @@ BUILTIN_PRETRAINING = {
     "fm-ft": ["rkhs-pretrain"],
     "fm-pre-control": ["rkhs-pretrain", "rkhs-control"],
     "fm-ft-control": ["rkhs-pretrain", "rkhs-control"],
+    "fm-pre-mech": ["rkhs-pretrain", "rkhs-mech"],
+    "fm-ft-mech": ["rkhs-pretrain", "rkhs-mech"],
 }
 
 
@@ -110,10 +117,10 @@ class ModelSpec:
         return opts
 
     def zero_shot(self, kind: str) -> bool:
-        """Runs at fraction 0: zero-shot submissions and references, unless the class says otherwise."""
+        """Runs at fraction 0: zero-shot, training-free and reference submissions, unless the class says otherwise."""
         if self.zero_shot_attr is not None:
             return bool(self.zero_shot_attr)
-        return kind in ("zero-shot", "reference")
+        return kind in RUNS_AT_ZERO
 
 
 def filter_kwargs(factory: Callable[..., Any], kwargs: dict[str, Any], *, builtin: bool = False) -> dict[str, Any]:
@@ -156,8 +163,13 @@ def resolve_model(spec: str) -> ModelSpec:
         )
     obj = resolved.factory
     kind = getattr(obj, "kind", None)
-    if kind not in BUILTIN_KINDS.values():
+    if kind is None:
         kind = "from-scratch"
+    elif kind not in KINDS:
+        raise ModelSpecError(
+            f"{resolved.spec}: attribute 'kind' is {kind!r}; it must be one of {', '.join(KINDS)} "
+            f"({'; '.join(f'{k}: {v}' for k, v in KIND_MEANING.items())})"
+        )
     zs = getattr(obj, "zero_shot", None)
     pre = getattr(obj, "pretraining_data", None)
     if isinstance(pre, str):

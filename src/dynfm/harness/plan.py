@@ -23,7 +23,7 @@ from typing import Any
 from dynfm.harness.protocol import DatasetEntry, Protocol
 
 # The built-in models that train by optimizer steps, and how to make one training step of each.
-TRANSFORMERS = {"st": "st-200k", "fm-ft": "fm-3.4m", "fm-ft-control": "fm-3.4m"}
+TRANSFORMERS = {"st": "st-200k", "fm-ft": "fm-3.4m", "fm-ft-control": "fm-3.4m", "fm-ft-mech": "fm-3.4m-r2"}
 FNN = "fnn"
 
 
@@ -58,8 +58,9 @@ def _pool(spec: str, split: str, fraction: float, repeat: int) -> int:
 
 
 def pool_size(d: DatasetEntry, fraction: float, repeat: int) -> int:
-    """Training trajectories of one cell, from the dataset's published manifest (no build needed)."""
-    return _pool(d.id, d.train_split, float(fraction), int(repeat))
+    """Training trajectories of one cell, from the published manifest of the dataset it trains on."""
+    src = d.train_source  # a transfer entry trains on another dataset
+    return _pool(src.id, src.train_split, float(fraction), int(repeat))
 
 
 def _defaults(model: str) -> dict[str, Any]:
@@ -78,7 +79,8 @@ def fit_steps(model: str, n_train: int, budget: dict[str, Any]) -> int:
         sig = {k: v.default for k, v in inspect.signature(FNNClass.__init__).parameters.items() if k != "self"}
         kw = {**sig, **budget}
         per_epoch = kw["steps_per_epoch"] or math.ceil(n_train * 32 / kw["batch_size"])
-        return int(kw["max_epochs"]) * int(per_epoch)
+        planned = int(kw["max_epochs"]) * int(per_epoch)
+        return planned if kw.get("max_steps") is None else min(planned, int(kw["max_steps"]))
     from dynfm.training.trainer import TrainConfig, total_steps
 
     kw = {**_defaults(model), **{k: v for k, v in budget.items() if k != "max_seconds"}}
@@ -144,7 +146,7 @@ def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_ste
 
     out = []
     for model in models:
-        zero_shot = BUILTIN_KINDS.get(model) in ("zero-shot", "reference")
+        zero_shot = BUILTIN_KINDS.get(model) in ("zero-shot", "training-free", "reference")
         cells = protocol.cells(zero_shot)
         budget = protocol.budget(model)
         trains = model in TRANSFORMERS or model == FNN

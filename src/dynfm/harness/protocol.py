@@ -29,9 +29,23 @@ File format (every field is checked; an error names the file and the field)::
                                   # optional: which manifest splits play train / val / test
                                   # (default train / val / test); a custom train split is used
                                   # whole, so its fractions must be [1.0]
+      - id: my-rig-hw@v1          # a transfer entry: tested on my-rig-hw ...
+        train_on: cartpole-random-pink@v1   # ... trained and validated on another dataset
+                                  # (or {id: NAME@vN, preset: small}); fractions, repeats and
+                                  # splits.train / splits.val then refer to that dataset
+        dt_tolerance: 0.02        # optional, transfer only: relative tolerance on the sample time
     budgets:                      # per model name: kwargs passed to the model's constructor
       fnn: {max_epochs: 5, max_seconds: 30}
       "*": {}                     # any other model
+
+Transfer entries answer "trained on the standard data, how well does a model predict my rig?".
+Both datasets must share the state and action schema — names, units, ``d_x``, ``d_u`` and the
+sample time within ``dt_tolerance`` — because a model trained on one is handed the other's
+windows as if they were the same quantities: `check_datasets` compares the definitions before
+anything runs (or is written), and the runner compares the measured sample times once the data is
+loaded. A protocol lists each test dataset once (its records are keyed by the test dataset), so
+an in-domain and a transfer entry of one rig go in two protocols. docs/protocols.md documents
+every field.
 """
 
 from __future__ import annotations
@@ -41,6 +55,7 @@ import json
 import math
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,7 +79,10 @@ TOP_FIELDS = {
     "datasets",
     "budgets",
 }
-DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows", "splits"}
+DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows", "splits", "train_on", "dt_tolerance"}
+TRAIN_ON_FIELDS = {"id", "preset"}
+DEFAULT_DT_TOLERANCE = 0.02  # relative: 2 % of the sample time (a logged 50 Hz rig jitters well below that)
+SCHEMA_FIELDS = ("d_x", "d_u", "state_names", "state_units", "action_names", "action_units")
 SPLIT_ROLES = ("train", "val", "test")
 SPLIT_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 TIMEOUT_FIELDS = {"fit_s", "predict_s"}
@@ -85,6 +103,9 @@ class DatasetEntry:
     train_split: str = "train"
     val_split: str = "val"
     test_split: str = "test"
+    train_id: str | None = None  # transfer: the dataset trained and validated on (None: ``id`` itself)
+    train_preset: str | None = None
+    dt_tolerance: float = DEFAULT_DT_TOLERANCE
 
     @property
     def custom_splits(self) -> bool:
@@ -94,6 +115,26 @@ class DatasetEntry:
     def key(self) -> str:
         """How the dataset is named in records: ``id@vN`` (``+preset`` when built from a preset)."""
         return self.id if not self.preset else f"{self.id}+{self.preset}"
+
+    @property
+    def transfer(self) -> bool:
+        """Trains (and validates) on another dataset than it tests on."""
+        return self.train_id is not None
+
+    @property
+    def train_source(self) -> DatasetEntry:
+        """The entry whose splits the training subsets and validation come from (itself unless transfer)."""
+        if not self.transfer:
+            return self
+        return DatasetEntry(
+            id=str(self.train_id),
+            preset=self.train_preset,
+            fractions=self.fractions,
+            max_test_windows=None,
+            train_split=self.train_split,
+            val_split=self.val_split,
+            test_split=self.test_split,
+        )
 
 
 @dataclass(frozen=True)
@@ -207,7 +248,38 @@ def _canonical_entry(d: DatasetEntry) -> dict[str, Any]:
     }
     if d.custom_splits:
         out["splits"] = {"train": d.train_split, "val": d.val_split, "test": d.test_split}
+    if d.transfer:  # absent otherwise, so protocols without transfer keep their hash
+        out["train_on"] = {"id": d.train_id, "preset": d.train_preset}
+        out["dt_tolerance"] = d.dt_tolerance
     return out
+
+
+def _train_on(d: dict[str, Any], where: str, fld: str) -> tuple[str | None, str | None, float]:
+    """``train_on`` (a pinned id, or ``{id, preset}``) and ``dt_tolerance`` of a dataset entry."""
+    raw = d.get("train_on")
+    if raw is None:
+        if "dt_tolerance" in d:
+            raise _err(where, f"{fld}.dt_tolerance", "applies to a transfer entry only (add train_on: NAME@vN)")
+        return None, None, DEFAULT_DT_TOLERANCE
+    if isinstance(raw, str):
+        raw = {"id": raw}
+    if not isinstance(raw, dict):
+        raise _err(where, f"{fld}.train_on", f"must be a dataset id NAME@vN or {{id: NAME@vN, preset: P}}, got {raw!r}")
+    bad = sorted(set(raw) - TRAIN_ON_FIELDS)
+    if bad:
+        raise _err(where, f"{fld}.train_on.{bad[0]}", f"unknown field (allowed: {sorted(TRAIN_ON_FIELDS)})")
+    tid = raw.get("id")
+    if not isinstance(tid, str) or not DATASET_RE.match(tid):
+        raise _err(where, f"{fld}.train_on.id", f"must be a dataset id pinned to a version (NAME@vN), got {tid!r}")
+    tpreset = raw.get("preset")
+    if tpreset is not None and (not isinstance(tpreset, str) or not tpreset):
+        raise _err(where, f"{fld}.train_on.preset", f"must be a preset name, got {tpreset!r}")
+    tol = _num(d.get("dt_tolerance", DEFAULT_DT_TOLERANCE), where, f"{fld}.dt_tolerance")
+    if not 0.0 <= tol < 1.0:
+        raise _err(where, f"{fld}.dt_tolerance", f"a relative tolerance in [0, 1), got {tol}")
+    if tid == d.get("id") and tpreset == d.get("preset"):
+        raise _err(where, f"{fld}.train_on", "names the dataset tested on: drop train_on for an in-domain entry")
+    return tid, tpreset, tol
 
 
 def parse_protocol(raw: Any, where: str) -> Protocol:
@@ -266,6 +338,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         if mtw is not None:
             mtw = _int(d, "max_test_windows", where + f" {fld}", minimum=1)
         roles = _splits(d.get("splits"), where, f"{fld}.splits")
+        train_id, train_preset, dt_tol = _train_on(d, where, fld)
         if roles[0] != "train" and fr not in ((), (1.0,)):
             raise _err(
                 where,
@@ -281,6 +354,9 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
                 train_split=roles[0],
                 val_split=roles[1],
                 test_split=roles[2],
+                train_id=train_id,
+                train_preset=train_preset,
+                dt_tolerance=dt_tol,
             )
         )
     keys = [d.key for d in datasets]
@@ -354,9 +430,10 @@ def find_protocol(name_or_path: str | os.PathLike) -> Path:
         cand = d / f"{name_or_path}.yaml"
         if cand.exists():
             return cand
+    known = ", ".join(builtin_protocols()) or "none"
     raise FileNotFoundError(
         f"protocol {str(name_or_path)!r} not found in {', '.join(str(d) for d in benchmark_dirs())} "
-        "(give a profile name such as smoke, quick, paper, or a path to a YAML file)"
+        f"(give a profile name — {known} — or the path of your protocol file, e.g. --protocol my-rig.yaml)"
     )
 
 
@@ -368,3 +445,112 @@ def load_protocol(name_or_path: str | os.PathLike) -> Protocol:
     except yaml.YAMLError as exc:
         raise ProtocolError(f"{path}: invalid YAML ({exc})") from exc
     return parse_protocol(raw, str(path))
+
+
+def builtin_protocols() -> list[str]:
+    """Profile names of the protocols that ship with dynfm (``benchmark/*.yaml`` of the checkout).
+
+    The one list the CLI's help and messages are built from, so they never name a protocol that
+    is not there or miss one that is."""
+    for d in reversed(benchmark_dirs()):  # the checkout's folder is the last one searched
+        if (d.parent / "pyproject.toml").exists():
+            return sorted(p.stem for p in d.glob("*.yaml"))
+    return []
+
+
+def is_protocol_path(value: str | os.PathLike) -> bool:
+    """A ``--protocol`` value that is a file path rather than a profile name."""
+    p = Path(value)
+    return p.suffix in (".yaml", ".yml") or len(p.parts) > 1
+
+
+def protocol_loader(
+    values: list[str] | None, fallback: Callable[[str], Protocol] | None = None
+) -> tuple[list[str] | None, Callable[[str], Protocol]]:
+    """``--protocol`` values (profile names or file paths) → (protocol names, loader by name).
+
+    Records name their protocol by name only; a protocol of one's own (an imported rig, a transfer)
+    lives in a file outside ``benchmark/``, so the leaderboard looks a name up in the given files
+    first and falls back to ``benchmark/`` (``fallback``, default `load_protocol`). Two files of one
+    name are an error naming both."""
+    base = fallback or load_protocol
+    if not values:
+        return None, base
+    given: dict[str, Protocol] = {}
+    names: list[str] = []
+    for v in values:
+        if is_protocol_path(v):
+            proto = load_protocol(v)
+            other = given.get(proto.name)
+            if other is not None and other.path != proto.path:
+                raise ProtocolError(
+                    f"{proto.path}: field 'name': {proto.name!r} is also the name of {other.path}; "
+                    "records name their protocol, so two files of one name cannot be told apart"
+                )
+            given[proto.name] = proto
+            names.append(proto.name)
+        else:
+            names.append(str(v))
+
+    def load(name: str) -> Protocol:
+        return given[name] if name in given else base(name)
+
+    return names, load
+
+
+def check_datasets(protocol: Protocol) -> None:
+    """Every dataset of the protocol is defined (with its preset), and a transfer pair shares its schema.
+
+    Run before anything is written or run: a missing dataset or a mismatched pair is a
+    `ProtocolError` naming the protocol file and field and, for a schema mismatch, both dataset
+    definitions and the schema field. Sample times stated in both definitions (``generator.dt``)
+    are compared here; measured ones (recordings) by `check_dt` once the data is loaded."""
+    from dynfm.data import registry
+
+    def definition(spec: str, preset: str | None, fld: str) -> Any:
+        try:
+            d = registry.resolve(spec)
+            cfg = d.resolved_config(preset)
+        except (KeyError, ValueError, FileNotFoundError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            raise _err(protocol.path, fld, str(msg)) from exc
+        return d, cfg
+
+    for i, e in enumerate(protocol.datasets):
+        fld = f"datasets[{i}]"
+        test_def, test_cfg = definition(e.id, e.preset, f"{fld}.id" if not e.preset else f"{fld}.preset")
+        if not e.transfer:
+            continue
+        train_fld = f"{fld}.train_on" + (".preset" if e.train_preset else "")
+        train_def, train_cfg = definition(str(e.train_id), e.train_preset, train_fld)
+        a, b = train_cfg.get("schema") or {}, test_cfg.get("schema") or {}
+        for key in SCHEMA_FIELDS:
+            if a.get(key) != b.get(key):
+                raise _err(
+                    protocol.path,
+                    f"{fld}.train_on",
+                    f"{e.train_id} and {e.id} do not share a schema: field 'schema.{key}' is {a.get(key)!r} in "
+                    f"{train_def.folder / 'config.yaml'} but {b.get(key)!r} in {test_def.folder / 'config.yaml'}; "
+                    "a transfer trains on one and tests on the other, so states and actions must be the same "
+                    "quantities in the same units",
+                )
+        dt_a, dt_b = (c.get("generator", {}).get("dt") for c in (train_cfg, test_cfg))
+        if isinstance(dt_a, (int, float)) and isinstance(dt_b, (int, float)):
+            where = f"field 'generator.dt' of {train_def.folder / 'config.yaml'} and {test_def.folder / 'config.yaml'}"
+            check_dt(protocol, e, float(dt_a), float(dt_b), where)
+
+
+def check_dt(protocol: Protocol, e: DatasetEntry, dt_train: float, dt_test: float, source: str) -> None:
+    """The sample times of a transfer pair agree within the entry's ``dt_tolerance`` (relative)."""
+    if not (math.isfinite(dt_train) and math.isfinite(dt_test)) or dt_train <= 0 or dt_test <= 0:
+        return
+    rel = abs(dt_train - dt_test) / max(dt_train, dt_test)
+    if rel > e.dt_tolerance:
+        i = protocol.datasets.index(e)
+        raise _err(
+            protocol.path,
+            f"datasets[{i}].dt_tolerance",
+            f"{e.train_id} samples every {dt_train:.6g} s but {e.id} every {dt_test:.6g} s ({source}): they differ "
+            f"by {rel:.1%}, more than the tolerance {e.dt_tolerance:g}; resample one of them (e.g. "
+            "`dynfm datasets import --resample-factor K`) or state a larger dt_tolerance",
+        )

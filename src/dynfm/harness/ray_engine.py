@@ -55,14 +55,15 @@ def _ray_task(
         events.append(("error", "init", str(exc)))
     else:
         fit_predict(spec, budget, data, cell.seed, protocol.batch_size, lambda *m: events.append(m), threads=1)
-    fit_s = n_params = None
+    fit_s = n_params = fit_info = None
     final: tuple | None = None
     for ev in events:
         if ev[0] == "fit_done":
             fit_s, n_params = ev[1], ev[2]
+            fit_info = ev[3] if len(ev) > 3 else None
         else:
             final = ev
-    job = _Job(cell, data, None, None, 0.0, fit_s=fit_s, n_params=n_params)
+    job = _Job(cell, data, None, None, 0.0, fit_s=fit_s, n_params=n_params, fit_info=fit_info)
     return _finish_job(job, final, name=name, protocol=protocol, why="the run produced no result")
 
 

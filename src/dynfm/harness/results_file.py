@@ -12,7 +12,9 @@ Why it is written the way it is:
   interleaving its lines with the first one's (`FolderLock`).
 
 It is its own module because the leaderboard reads and validates these files too, without running
-anything.
+anything. `load_results` reads one results folder, a folder of them, or a single file into one
+pandas DataFrame — a row per run, a column per record field — for analysts who want the raw runs
+rather than the leaderboard's tables.
 """
 
 from __future__ import annotations
@@ -202,3 +204,41 @@ class FolderLock:
                 pass
             os.close(self._fd)  # closing the last descriptor releases the flock
             self._fd = None
+
+
+def load_results(path: str | Path):  # -> pandas.DataFrame
+    """Every record under ``path`` as one DataFrame: a row per run, a column per record field.
+
+    ``path`` is a ``results.jsonl``, a results folder (``leaderboard/results/<name>``) or a folder of
+    them (``leaderboard/results``). Every field of every record is a column (a field some records
+    lack, such as ``train_dataset`` outside transfer protocols, is NaN/None there); nested fields
+    (``mse_per_step``, ``fit``, ``example``) stay Python objects in their cell. Two columns are
+    added: ``submission`` (the folder's name) and ``line`` (the record's line in its file), so a
+    row can be traced back. A cut last line is skipped, as the runner would repair it; a complete
+    line that is not JSON is an error naming the file and line."""
+    import pandas as pd
+
+    path = Path(path)
+    if path.is_file():
+        files = [path]
+    elif (path / RESULTS_FILE).exists():
+        files = [path / RESULTS_FILE]
+    elif path.is_dir():
+        files = sorted(p / RESULTS_FILE for p in path.iterdir() if (p / RESULTS_FILE).exists())
+    else:
+        raise FileNotFoundError(f"{path}: no such results file or folder")
+    rows: list[dict[str, Any]] = []
+    for f in files:
+        text = f.read_text(encoding="utf-8")
+        complete = text if text.endswith("\n") or not text else text[: text.rfind("\n") + 1]
+        for i, line in enumerate(complete.splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{f}: line {i} is not valid JSON ({exc.msg})") from exc
+            if not isinstance(rec, dict):
+                raise ValueError(f"{f}: line {i} is not a JSON object")
+            rows.append({"submission": f.parent.name, "line": i, **rec})
+    return pd.DataFrame(rows)

@@ -19,6 +19,11 @@ How a run is executed, and why:
 * **Results.** Only the parent writes, one fsynced line per run, into a folder it holds a lock
   on; runs already recorded are skipped and a cut last line is repaired before resuming:
   `dynfm.harness.results_file`.
+* **Transfer.** A protocol entry with ``train_on`` trains and validates on one dataset and tests
+  on another (`dynfm.harness.protocol`); its records add ``train_dataset``, ``train_preset`` and
+  ``train_dataset_sha256`` beside ``dataset`` / ``dataset_sha256`` (the test side), so records of
+  other protocols keep their exact fields. The pair's schemas are compared before anything is
+  written: the definitions first (`check_datasets`), then the loaded data (dimensions, sample time).
 
 What ``--model`` may name and how it is checked before any run starts is
 `dynfm.harness.model_spec`. The names of those modules are re-exported here, so that
@@ -55,7 +60,7 @@ from dynfm.harness.model_spec import (  # noqa: F401 - re-exported
     filter_kwargs,
     resolve_model,
 )
-from dynfm.harness.protocol import DatasetEntry, Protocol
+from dynfm.harness.protocol import DatasetEntry, Protocol, ProtocolError, check_datasets
 from dynfm.harness.results_file import (  # noqa: F401 - re-exported
     LOCK_FILE,
     RESULTS_FILE,
@@ -136,6 +141,8 @@ class RunData:
     # per-window columns a simulator needs besides ``params`` (the RKHS corpora's function arrays);
     # handed only to ``needs_params`` reference models, like ``params``
     sim_extra: dict[str, Any] | None = None
+    # transfer entries: the manifest of the dataset trained on (``dataset_sha256`` is the test side)
+    train_dataset_sha256: str | None = None
 
 
 def _load(spec: str, split: str, **kw: Any) -> Any:
@@ -207,6 +214,7 @@ class DataCache:
         and the manifest are read once per dataset instead of once per run (resolving a recorded
         dataset's definition alone can take a second). A test checks the two agree.
         """
+        d = d.train_source  # a transfer entry trains on another dataset
         if d.train_split != "train":  # a custom train split (e.g. few-shot) is used whole
             ts = self.split(d, d.train_split).subset(list(range(len(self.split(d, d.train_split)))))
             ts.meta.update(split=d.train_split, fraction=1.0, repeat=int(repeat))
@@ -235,7 +243,11 @@ class DataCache:
             val_fit.meta["split"] = "val"
         else:
             train = self.train_subset(d, cell.fraction, cell.repeat)
-            val_fit = self.split(d, d.val_split)
+            val_fit = self.split(d.train_source, d.val_split)
+        train_sha = None
+        if d.transfer:
+            src = d.train_source
+            train_sha = manifest_sha256(train, src) if len(train) else current_dataset_sha256(src.id, src.preset)
         x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
         n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
         stats = getattr(test, "stats", None) or {}
@@ -252,7 +264,29 @@ class DataCache:
             meta=dict(getattr(test, "meta", {}) or {}),
             x_std=list(x_std),
             dataset_sha256=manifest_sha256(test, d),
+            train_dataset_sha256=train_sha,
         )
+
+    def check_transfer(self, protocol: Protocol, d: DatasetEntry) -> None:
+        """The loaded sides of a transfer entry agree in d_x, d_u and (within tolerance) sample time.
+
+        The definitions were compared by `check_datasets`; this catches what only the data says: a
+        recorded rig's sample time is measured, not stated."""
+        from dynfm.harness.protocol import check_dt
+
+        test = self.split(d, d.test_split)
+        src = d.train_source
+        train = self.split(src, src.train_split)
+        i = protocol.datasets.index(d)
+        for what, a, b in (("d_x", train.x.shape[-1], test.x.shape[-1]), ("d_u", train.u.shape[-1], test.u.shape[-1])):
+            if a != b:
+                raise ProtocolError(
+                    f"{protocol.path}: field 'datasets[{i}].train_on': {src.key} has {what} = {a} but {d.key} has "
+                    f"{what} = {b}; a transfer pair must share its state and action dimensions"
+                )
+        dt_a = float(np.median(np.asarray(train.dt, dtype=np.float64))) if len(train) else float("nan")
+        dt_b = float(np.median(np.asarray(test.dt, dtype=np.float64))) if len(test) else float("nan")
+        check_dt(protocol, d, dt_a, dt_b, f"median of the dt column of split {src.train_split} and {d.test_split}")
 
 
 # ====================================================================== one run
@@ -283,6 +317,15 @@ def _short_tb(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}{where}"[:2000]
 
 
+def _fit_info(model: Any) -> dict[str, Any] | None:
+    """What the fit ran (optimizer steps planned and run, peak lr, why it stopped), if the model says."""
+    info = getattr(model, "fit_info", None)
+    if not callable(info):
+        return None
+    out = info()
+    return dict(out) if isinstance(out, dict) and out else None
+
+
 def fit_predict(
     model_spec: ModelSpec,
     budget: dict[str, Any],
@@ -294,7 +337,7 @@ def fit_predict(
 ) -> None:
     """Build the model, check it applies, fit, predict in batches; report each phase via ``emit``.
 
-    Events: ``("not_applicable", reason)``, ``("fit_done", fit_s, n_params)``,
+    Events: ``("not_applicable", reason)``, ``("fit_done", fit_s, n_params, fit_info)``,
     ``("result", pred, predict_s, n_params, gpu, checkpoint_sha256)``, ``("error", phase, message)``.
     Runs in the child process (local engine) or inline in a Ray worker.
     """
@@ -318,7 +361,7 @@ def fit_predict(
         model.fit(data.train, data.val, seed=seed)
         fit_s = time.perf_counter() - t0
         n_params = _count_params(model)
-        emit("fit_done", fit_s, n_params)
+        emit("fit_done", fit_s, n_params, _fit_info(model))
         phase = "predict"
         needs_params = bool(getattr(model, "needs_params", False))
         b_total, m, d_x = data.x_future.shape
@@ -419,6 +462,10 @@ def make_record(
         "host": cpu_name() + (f" + {gpu}" if gpu else ""),
         "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+    if d.transfer:  # only transfer records carry these, so every other record keeps its fields
+        rec["train_dataset"] = d.train_id
+        rec["train_preset"] = d.train_preset
+        rec["train_dataset_sha256"] = None if data is None else data.train_dataset_sha256
     if status == "ok" and pred is not None and data is not None:
         try:
             sc = metrics.score(pred, data.x_future, data.x_std)
@@ -456,6 +503,7 @@ class _Job:
     fit_s: float | None = None
     n_params: int | None = None
     t_start: float = 0.0
+    fit_info: dict[str, Any] | None = None
 
 
 def _mp_context() -> Any:
@@ -481,6 +529,8 @@ def _finish_job(
     )
     if isinstance(ckpt_sha, str) and ckpt_sha:
         rec["checkpoint_sha256"] = ckpt_sha  # the pretrained weights the run used (or started from)
+    if job.fit_info:
+        rec["fit"] = job.fit_info  # steps planned and run, peak lr, what stopped the fit
     return rec
 
 
@@ -542,6 +592,7 @@ def run_local(
                     else:
                         if msg[0] == "fit_done":
                             job.fit_s, job.n_params = msg[1], msg[2]
+                            job.fit_info = msg[3] if len(msg) > 3 else None
                             job.phase = "predict"
                             job.deadline = now + protocol.predict_timeout_s
                         else:
@@ -582,14 +633,66 @@ class RunSummary:
     counts: dict[str, int]
     repaired_bytes: int
     seconds: float
+    # "dataset f=… r=…: error" of every run of this protocol whose record says failed, new or old:
+    # a rerun that skips them must say so, not "nothing new" with exit 0
+    failed: list[str] = dataclasses.field(default_factory=list)
+    retry: str = ""  # the command that reruns them
+    note: str = ""  # e.g. the n_params written into submission.yaml
 
     def __str__(self) -> str:
         c = ", ".join(f"{v} {k}" for k, v in self.counts.items() if v) or "nothing new"
         rep = f"; repaired a cut last line ({self.repaired_bytes} bytes)" if self.repaired_bytes else ""
-        return (
+        out = (
             f"{self.folder / RESULTS_FILE}: {self.total} runs in the matrix, {self.skipped} already done, "
             f"{c} in {self.seconds:.1f} s{rep}"
         )
+        if self.failed:
+            more = f"; … and {len(self.failed) - 5} more" if len(self.failed) > 5 else ""
+            shown = "; ".join(self.failed[:5]) + more
+            out += f"\n  {len(self.failed)} run(s) failed: {shown}\n  retry them after a fix: {self.retry}"
+        if self.note:
+            out += f"\n  {self.note}"
+        return out
+
+
+def _protocol_arg(protocol: Protocol) -> str:
+    """What to pass as ``--protocol`` to get this protocol again: its name if that finds its file, else its path."""
+    from dynfm.harness.protocol import find_protocol
+
+    try:
+        if Path(find_protocol(protocol.name)).resolve() == Path(protocol.path).resolve():
+            return protocol.name
+    except (FileNotFoundError, OSError):
+        pass
+    return protocol.path or protocol.name
+
+
+def _failed_runs(records: list[dict[str, Any]], protocol: str) -> list[str]:
+    return [
+        f"{r.get('dataset')}{'+' + r['preset'] if r.get('preset') else ''} f={float(r.get('fraction', 0)):g} "
+        f"r={r.get('repeat')}: {r.get('error')}"
+        for r in records
+        if r.get("protocol") == protocol and r.get("status") == "failed"
+    ]
+
+
+def _fill_n_params(folder: Path, sub: Submission, records: list[dict[str, Any]]) -> str:
+    """Write the records' parameter count into ``submission.yaml`` when it says null; returns a note.
+
+    The count is measured by the runs (``n_params`` of every ok record); a submission that says
+    null while its records say 24 misleads a reader of the folder. A value the user wrote is kept,
+    and a disagreement with the records is reported, not overwritten."""
+    counts = {r.get("n_params") for r in records if r.get("status") == "ok" and isinstance(r.get("n_params"), int)}
+    if len(counts) != 1:
+        return ""
+    (n,) = counts
+    if sub.n_params is None:
+        sub.n_params = int(n)
+        sub.save(folder / SUBMISSION_FILE)
+        return f"{folder / SUBMISSION_FILE}: n_params: {n} (from the records)"
+    if sub.n_params != n:
+        return f"{folder / SUBMISSION_FILE}: field 'n_params' is {sub.n_params} but the records count {n} parameters"
+    return ""
 
 
 def prepare_submission(
@@ -646,6 +749,12 @@ def run_benchmark(
     model = resolve_model(model_spec)
     name = name or model.name
     budget = model.budget(protocol, name, device)
+    if loader is None:  # the real data layer: every dataset defined, transfer pairs of one schema
+        check_datasets(protocol)
+    cache = DataCache(loader or _load, progress=progress)
+    for d in protocol.datasets:  # what only the data says (measured sample times), before anything is written
+        if d.transfer and (not datasets or {d.key, d.id, d.id.split("@")[0]} & set(datasets)):
+            cache.check_transfer(protocol, d)
     folder = Path(results_dir) / name
     folder.mkdir(parents=True, exist_ok=True)
     with FolderLock(folder):
@@ -677,12 +786,11 @@ def run_benchmark(
             if (protocol.name, name, c.dataset.id, c.dataset.preset, round(c.fraction, 6), c.repeat) not in done
         ]
         counts = dict.fromkeys(STATUSES, 0)
-        cache = DataCache(loader or _load, progress=progress)
         # load (and build where missing) every test and validation split before the bar starts
         for c in pending:  # a missing fraction or repeat in a manifest is an error now, not mid-matrix
             cache.split(c.dataset, c.dataset.test_split)
             if c.fraction > 0:
-                cache.split(c.dataset, c.dataset.val_split)
+                cache.split(c.dataset.train_source, c.dataset.val_split)
                 cache.train_subset(c.dataset, c.fraction, c.repeat)
         # records of this protocol computed on another build of a dataset must not be mixed in
         entries = {(d.id, d.preset): d for d in protocol.datasets}
@@ -696,6 +804,14 @@ def run_benchmark(
                     f"{rf.path}: line {i} was computed on {d.key} with manifest sha256 {r['dataset_sha256']}, "
                     f"but the current manifest has sha256 {current}; scores on different builds are not "
                     "comparable: move the old results away or use another --results-dir"
+                )
+            src = d.train_source
+            trained = current_dataset_sha256(src.id, src.preset) if d.transfer else None
+            if trained and r.get("train_dataset_sha256") and r["train_dataset_sha256"] != trained:
+                raise ValueError(
+                    f"{rf.path}: line {i} was trained on {src.key} with manifest sha256 {r['train_dataset_sha256']}, "
+                    f"but its current manifest has sha256 {trained}; move the old results away or use another "
+                    "--results-dir"
                 )
 
         bar = None
@@ -756,6 +872,11 @@ def run_benchmark(
         finally:
             if bar is not None:
                 bar.close()
+        final = rf.read()
+        failed = _failed_runs(final, protocol.name)
+        retry = f"dynfm bench run --model {model_spec} --protocol {_protocol_arg(protocol)}" + (
+            f" --name {name}" if name != model.name else ""
+        ) + (f" --results-dir {results_dir}" if str(results_dir) != "leaderboard/results" else "") + " --retry-failed"
         return RunSummary(
             folder=folder,
             total=len(cells),
@@ -763,6 +884,9 @@ def run_benchmark(
             counts=counts,
             repaired_bytes=repaired,
             seconds=time.monotonic() - t_begin,
+            failed=failed,
+            retry=retry,
+            note=_fill_n_params(folder, sub, [r for r in final if r.get("model") == name]),
         )
 
 

@@ -5,8 +5,17 @@ The leaderboard ranks like with like, so every submission says what kind of mode
 * ``zero-shot`` — pretrained elsewhere, never trained on the evaluation datasets (runs at 0 %);
 * ``fine-tuned`` — pretrained, then trained on each training subset of the protocol;
 * ``from-scratch`` — trained only on each training subset;
+* ``training-free`` — neither pretrained nor trained: a model a user writes down (an analytical
+  extrapolator, a physics model with fixed constants) that runs at 0 % like a zero-shot model and
+  is ranked like one, without the ``pretraining_data`` a zero-shot model must name;
 * ``reference`` — not a competitor (persistence, the oracle with the true simulator, …):
   shown for scale, never ranked.
+
+A ``training-free`` entry is ranked and a ``reference`` is not because a reference is there to
+scale the table (some of them cheat: the oracle knows the true simulator), while a training-free
+model is an honest competitor that simply needs no data. Which kind fits is a question of two
+facts — was it pretrained, does it train on the protocol's data — so every message about a kind
+says which kind those facts point to (`kind_hint`).
 
 ``trained_on_eval_data`` is the leakage flag: true when the model saw evaluation test data
 (or its pretraining corpus contains the evaluation datasets); such a submission is refused
@@ -22,7 +31,15 @@ from typing import Any
 
 import yaml
 
-KINDS = ("zero-shot", "fine-tuned", "from-scratch", "reference")
+KINDS = ("zero-shot", "fine-tuned", "from-scratch", "reference", "training-free")
+KIND_MEANING = {
+    "zero-shot": "pretrained elsewhere, not trained on the protocol's data (needs pretraining_data)",
+    "fine-tuned": "pretrained, then trained on each training subset (needs pretraining_data)",
+    "from-scratch": "trained on each training subset only",
+    "training-free": "neither pretrained nor trained (no fit, no pretraining_data); ranked",
+    "reference": "shown for scale, never ranked",
+}
+RUNS_AT_ZERO = ("zero-shot", "training-free", "reference")  # kinds that run at fraction 0 only
 FIELDS = ("name", "kind", "pretraining_data", "trained_on_eval_data", "n_params", "code", "notes")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
 FILENAME = "submission.yaml"
@@ -30,6 +47,13 @@ FILENAME = "submission.yaml"
 
 class SubmissionError(ValueError):
     """A malformed submission.yaml; the message names the file and the field."""
+
+
+def kind_hint(*, pretrained: bool, trains: bool) -> str:
+    """The kind that two facts point to: was the model pretrained, does it train on the protocol's data."""
+    if pretrained:
+        return "fine-tuned" if trains else "zero-shot"
+    return "from-scratch" if trains else "training-free"
 
 
 @dataclass
@@ -74,7 +98,8 @@ def parse_submission(raw: Any, where: str) -> Submission:
         raise _err(where, "name", f"must be 1-80 characters of letters, digits, '.', '_' or '-', got {name!r}")
     kind = raw.get("kind")
     if kind not in KINDS:
-        raise _err(where, "kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
+        meanings = "; ".join(f"{k}: {v}" for k, v in KIND_MEANING.items())
+        raise _err(where, "kind", f"must be one of {', '.join(KINDS)}, got {kind!r} ({meanings})")
     if "trained_on_eval_data" not in raw:
         raise _err(where, "trained_on_eval_data", "is required (true or false: did the model see evaluation data?)")
     leak = raw["trained_on_eval_data"]
@@ -86,7 +111,20 @@ def parse_submission(raw: Any, where: str) -> Submission:
     if pre is not None and (not isinstance(pre, list) or not all(isinstance(p, str) and p for p in pre)):
         raise _err(where, "pretraining_data", f"must be a dataset id or a list of them, got {pre!r}")
     if kind in ("zero-shot", "fine-tuned") and not pre:
-        raise _err(where, "pretraining_data", f"is required for kind {kind} (which corpus was it pretrained on?)")
+        other = kind_hint(pretrained=False, trains=kind == "fine-tuned")
+        raise _err(
+            where,
+            "pretraining_data",
+            f"is required for kind {kind} (which corpus was it pretrained on?); a model that was not pretrained "
+            f"is kind {other}",
+        )
+    if kind == "training-free" and pre:
+        raise _err(
+            where,
+            "pretraining_data",
+            f"is {pre}, but kind training-free means no pretraining; a pretrained model that does not train on "
+            "the protocol's data is kind zero-shot",
+        )
     n_params = raw.get("n_params")
     if n_params is not None and (isinstance(n_params, bool) or not isinstance(n_params, int) or n_params < 0):
         raise _err(where, "n_params", f"must be a non-negative integer or empty, got {n_params!r}")

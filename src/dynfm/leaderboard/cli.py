@@ -1,7 +1,10 @@
 """``dynfm leaderboard validate DIR`` and ``dynfm leaderboard build``.
 
 ``build`` validates every ``leaderboard/results/<name>/`` folder, leaves out (and lists, with the
-reason) those that are refused, and renders from the rest: ``leaderboard/README.md``,
+reason, in its output and on the board) each refused protocol cell — one submission's runs of
+one protocol — or whole folder, and renders from the rest; it writes nothing, and exits 1, when
+nothing is left to rank (an empty board never replaces the published one) or, with ``--strict``,
+when anything was refused. It renders: ``leaderboard/README.md``,
 ``leaderboard/leaderboard.csv``, ``leaderboard/index.html`` and ``leaderboard/plots/``. Everything
 it writes is derived from the results files; rerunning it on the same results gives the same
 tables.
@@ -11,37 +14,62 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dynfm import __version__
-from dynfm.harness.protocol import Protocol, load_protocol
+from dynfm.harness.protocol import Protocol, load_protocol, protocol_loader
 from dynfm.leaderboard import claims as claims_mod
 from dynfm.leaderboard import front_page, tables
 from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import plots as plots_mod
+from dynfm.leaderboard import stats as stats_mod
 from dynfm.leaderboard.validate import Report, find_submissions, validate_folder
 
 PROTOCOL_ORDER = ("paper", "quick", "ip02-fewshot", "ft-budget", "smoke")
+STATS_HEADER = ["win rate [95 % CI]", f"skill vs {tables.LR} [95 % CI]"]
 
 
 @dataclass
 class BuildResult:
     out: Path
-    valid: list[Report] = field(default_factory=list)
-    refused: list[Report] = field(default_factory=list)
+    valid: list[Report] = field(default_factory=list)  # every protocol cell valid
+    partial: list[Report] = field(default_factory=list)  # some protocol cells left out
+    refused: list[Report] = field(default_factory=list)  # nothing of the folder is used
     entries: list[tables.Entry] = field(default_factory=list)
     written: list[Path] = field(default_factory=list)
+    nothing_written: str = ""  # why the build wrote nothing (strict, or nothing left to rank)
+
+    @property
+    def used(self) -> list[Report]:
+        return self.valid + self.partial
+
+    def exclusions(self) -> list[tuple[str, str, str]]:
+        """(results folder, protocol or "whole folder", first reason (+ count)) of everything left out."""
+        def first(errs: list[str]) -> str:
+            return errs[0] + (f" (+{len(errs) - 1} more)" if len(errs) > 1 else "")
+
+        out = []
+        for r in self.refused + self.partial:
+            if r.folder_errors or not r.cell_errors:
+                out.append((r.folder.name, "whole folder", first(r.errors)))
+                continue
+            out += [(r.folder.name, p, first(r.cell_errors[p])) for p in r.refused_protocols]
+        return out
 
     def __str__(self) -> str:
+        if self.nothing_written:
+            return f"{self.out}: nothing written: {self.nothing_written}"
         s = (
-            f"{self.out}: leaderboard of {len(self.valid)} submission(s) "
+            f"{self.out}: leaderboard of {len(self.used)} submission(s) "
             f"({len(self.entries)} model × dataset × fraction entries); wrote {len(self.written)} files"
         )
-        if self.refused:
-            s += f"; left out {len(self.refused)}: " + ", ".join(r.folder.name for r in self.refused)
+        ex = self.exclusions()
+        if ex:
+            s += f"; left out {len(ex)}: " + ", ".join(f"{f} ({p})" for f, p, _ in ex)
         return s
 
 
@@ -73,7 +101,9 @@ READING = (
     "and the **rank** by median within the fraction column. Zero-shot models run at 0 % and compete in "
     "every column; `reference` models (persistence, parrot, the oracle with the true simulator) are shown "
     "for scale and never ranked. The overall ranking is the mean rank over all (dataset, fraction) "
-    "columns; *vs lr* is the geometric mean of median / median(lr) (< 1 beats linear regression)."
+    "columns; *vs lr* is the geometric mean of median / median(lr) (< 1 beats linear regression). Beside them, "
+    "as fev-bench reports: the pairwise **win rate** and the **skill score** (1 − geometric mean of the "
+    "clipped ratio to lr), each with a bootstrap 95 % interval (see the note under each ranking)."
 )
 
 
@@ -93,21 +123,32 @@ def build_leaderboard(
     With ``strict``, a refused folder stops the build before anything is written, so the committed
     leaderboard is never replaced by one that silently lacks a submission."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     res = BuildResult(out=out)
     folders = find_submissions(results_dir) if Path(results_dir).exists() else []
     for f in folders:
         rep = validate_folder(f, protocol_loader=protocol_loader, current_sha=current_sha)
-        (res.valid if rep.ok else res.refused).append(rep)
-    if strict and res.refused:
+        (res.valid if rep.ok else res.partial if rep.usable else res.refused).append(rep)
+    if strict and (res.refused or res.partial):
+        res.nothing_written = f"--strict, and {len(res.exclusions())} results folder(s) or protocol cell(s) refused"
         return res
-    subs = [(r.submission, r.records) for r in res.valid]
+    subs = [(r.submission, r.valid_records) for r in res.used]
     entries = tables.aggregate(subs)
     if protocols:
         entries = [e for e in entries if e.protocol in protocols]
+    if not entries and (res.refused or res.partial):
+        res.nothing_written = (
+            "every results folder or protocol cell was refused; an empty board would replace the published one"
+        )
+        return res
+    out.mkdir(parents=True, exist_ok=True)
     res.entries = entries
     standings = tables.overall(entries)
-    all_records = [rec for r in res.valid for rec in r.records]
+    all_records = [rec for r in res.used for rec in r.valid_records]
+    kinds = {r.submission.name: (r.submission.kind, bool(r.submission.trained_on_eval_data)) for r in res.used}
+    fev = {
+        (m.protocol, m.model): m
+        for m in stats_mod.compute([rec for rec in all_records if not protocols or rec["protocol"] in protocols], kinds)
+    }
     proto_names = _proto_order({e.protocol for e in entries})
 
     md = [
@@ -134,23 +175,34 @@ def build_leaderboard(
                 "",
             ]
         rows = [s for s in standings if s.protocol == proto]
-        head = ["#", "model", "kind", "mean rank", "columns", "datasets", "vs lr"]
-        body = [
-            [
-                str(s.position),
-                s.model,
-                s.kind,
-                f"{s.mean_rank:.2f}",
-                str(s.n_columns),
-                str(s.n_datasets),
-                tables.fmt(s.lr_ratio),
-            ]
-            for s in rows
-        ]
-        vals = [[s.position, None, None, s.mean_rank, s.n_columns, s.n_datasets, s.lr_ratio] for s in rows]
+        head = ["#", "model", "kind", "mean rank", "columns", "datasets", "vs lr", *STATS_HEADER]
+        body, vals = [], []
+        for s in rows:
+            st = fev.get((proto, s.model))
+            body.append(
+                [
+                    str(s.position),
+                    s.model,
+                    s.kind,
+                    f"{s.mean_rank:.2f}",
+                    str(s.n_columns),
+                    str(s.n_datasets),
+                    tables.fmt(s.lr_ratio),
+                    stats_mod.interval(st.win_rate, st.win_lo, st.win_hi) if st else "–",
+                    stats_mod.interval(st.skill, st.skill_lo, st.skill_hi) if st else "–",
+                ]
+            )
+            vals.append(
+                [s.position, None, None, s.mean_rank, s.n_columns, s.n_datasets, s.lr_ratio,
+                 st.win_rate if st else None, st.skill if st else None]
+            )
         md += ["### Overall ranking", "", tables.md_table(head, body) if body else "_no ranked models_", ""]
+        if body:
+            md += [f"_{stats_mod.NOTE}_", ""]
         sec = html_mod.Section(title=f"Protocol {proto}{desc}")
         sec.tables.append(("Overall ranking", html_mod.Table(head, body, vals, css_id=f"overall-{proto}")))
+        if body:
+            sec.tables.append(("", html_mod.Table(["note"], [[stats_mod.NOTE]], css_id=f"overall-note-{proto}")))
 
         cl = claims_mod.evaluate(entries, proto)
         chead = ["", "finding (PAPER.md)", "test", "verdict", "evidence"]
@@ -242,24 +294,21 @@ def build_leaderboard(
                 md += [f"![{cap}](plots/{p.relative_to(plots_dir).as_posix()})" for cap, p in figs] + [""]
             sections.append(dsec)
 
-    if res.refused:
-        md += ["## Not listed", "", "These results folders were refused by `dynfm leaderboard validate`:", ""]
-        for r in res.refused:
-            md.append(
-                f"- `{r.folder.name}`: {r.errors[0]}" + (f" (+{len(r.errors) - 1} more)" if len(r.errors) > 1 else "")
-            )
-        md.append("")
+    ex = res.exclusions()
+    if ex:
+        md += [
+            "## Left out",
+            "",
+            "`dynfm leaderboard validate` refused these results (a protocol cell is one submission's runs of one "
+            "protocol; the submission's other protocols are listed above):",
+            "",
+            tables.md_table(["results folder", "left out", "first reason"], [list(x) for x in ex]),
+            "",
+        ]
         sections.append(
             html_mod.Section(
-                title="Not listed",
-                tables=[
-                    (
-                        "",
-                        html_mod.Table(
-                            ["results folder", "first reason"], [[r.folder.name, r.errors[0]] for r in res.refused]
-                        ),
-                    )
-                ],
+                title="Left out",
+                tables=[("", html_mod.Table(["results folder", "left out", "first reason"], [list(x) for x in ex]))],
             )
         )
     if not proto_names:
@@ -267,7 +316,7 @@ def build_leaderboard(
     md += [f"_Built with dynfm {__version__}._", ""]
     res.written.append(_write_atomic(out / "README.md", "\n".join(md)))
     csv_path = out / "leaderboard.csv"
-    tables.write_csv(entries, csv_path)
+    tables.write_csv(entries, csv_path, extra={k: stats_mod.csv_fields(v) for k, v in fev.items()})
     res.written.append(csv_path)
     page = html_mod.render_page(
         "dynfm leaderboard",
@@ -277,39 +326,48 @@ def build_leaderboard(
     )
     res.written.append(_write_atomic(out / "index.html", page))
     if readme is not None:
-        protos = {k: v for r in res.valid for k, v in r.protocols.items()}
+        protos = {k: v for r in res.used for k, v in r.protocols.items()}
         if front_page.update_readme(readme, front_page.render(entries, standings, all_records, protos)):
             res.written.append(Path(readme))
     return res
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
     folders = []
     for d in args.dirs:
         folders += find_submissions(d)
     bad = 0
+    _, loader = protocol_loader(args.protocol)  # protocol files outside benchmark/, by path
     for f in folders:
-        rep = validate_folder(f)
+        rep = validate_folder(f, protocol_loader=loader)
         print(rep)
         bad += not rep.ok
+    print(
+        f"validated {len(folders)} results folder(s) in {time.perf_counter() - t0:.1f} s against the published "
+        f"manifests and protocols of this repository: {len(folders) - bad} valid, {bad} with problems"
+    )
     return 1 if bad else 0
 
 
 def cmd_build(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    names, loader = protocol_loader(args.protocol)  # names, or files outside benchmark/
     res = build_leaderboard(
         args.results_dir,
         args.out,
-        protocols=args.protocol,
+        protocols=names,
+        protocol_loader=loader,
         make_plots=not args.no_plots,
         readme=args.readme,
         strict=args.strict,
     )
-    for r in res.refused:
+    for r in res.refused + res.partial:
         print(r, file=sys.stderr)
-    if args.strict and res.refused:
-        print(f"{res.out}: nothing written (--strict, {len(res.refused)} folder(s) refused)", file=sys.stderr)
+    if res.nothing_written:
+        print(res, file=sys.stderr)
         return 1
-    print(res)
+    print(f"{res} [{time.perf_counter() - t0:.1f} s]")
     return 0
 
 
@@ -321,6 +379,7 @@ def register(subparsers: Any) -> None:
         description=__doc__.split("\n\n")[0] + "\n\n" + (validate_folder.__doc__ or ""),
     )
     p.add_argument("dirs", nargs="+", metavar="DIR", help="leaderboard/results/<name> (or leaderboard/results)")
+    p.add_argument("--protocol", nargs="+", metavar="FILE", help="protocol files not in benchmark/ (by path)")
     p.set_defaults(func=cmd_validate)
     b = subparsers.add_parser(
         "build",
@@ -330,7 +389,7 @@ def register(subparsers: Any) -> None:
     )
     b.add_argument("--results-dir", default="leaderboard/results")
     b.add_argument("--out", default="leaderboard", help="where README.md, index.html, plots/ go")
-    b.add_argument("--protocol", nargs="+", help="only these protocols (default: all found)")
+    b.add_argument("--protocol", nargs="+", help="only these protocols: names or files (default: all found)")
     b.add_argument("--no-plots", action="store_true")
     b.add_argument(
         "--readme",
@@ -338,5 +397,7 @@ def register(subparsers: Any) -> None:
         metavar="FILE",
         help="also rewrite the results block of FILE (e.g. README.md): headline, claims, IP02, budget-study tables",
     )
-    b.add_argument("--strict", action="store_true", help="if any results folder is refused, write nothing and exit 1")
+    b.add_argument(
+        "--strict", action="store_true", help="if any results folder or protocol cell is refused, write nothing, exit 1"
+    )
     b.set_defaults(func=cmd_build)

@@ -30,6 +30,12 @@ def load_results(dirs: list[str | Path]) -> list[tuple[Submission, list[dict[str
     return out
 
 
+def _order(protocol: str) -> int:
+    from dynfm.leaderboard.cli import PROTOCOL_ORDER
+
+    return PROTOCOL_ORDER.index(protocol) if protocol in PROTOCOL_ORDER else len(PROTOCOL_ORDER)
+
+
 def cmd_mse_range(args: argparse.Namespace) -> int:
     subs = load_results(args.results)
     entries = tables.aggregate(subs)
@@ -45,8 +51,15 @@ def cmd_mse_range(args: argparse.Namespace) -> int:
         raise KeyError(
             f"no results for dataset {wanted!r}{' in protocol ' + args.protocol if args.protocol else ''}; have: {have}"
         )
+    if len(match) > 1 and args.protocol is None:
+        # The most complete protocol (paper, quick, ...; a preset last), as the leaderboard orders them;
+        # the others are named so that a user can ask for one.
+        match.sort(key=lambda pd: (_order(pd[0]), "+" in pd[1], pd[1]))
+        others = ", ".join(f"{d} ({p})" for p, d in match[1:])
+        print(f"{wanted}: plotting {match[0][1]} of protocol {match[0][0]} (also: {others}; pass --protocol)")
+        match = match[:1]
     if len(match) > 1:
-        raise ValueError(f"dataset {wanted!r} matches {match}: give --protocol and the full id@version[+preset]")
+        raise ValueError(f"dataset {wanted!r} matches {match}: give the full id@version[+preset]")
     proto, ds = match[0]
     out = Path(args.out or f"{ds.replace('@', '-').replace('+', '-')}-{proto}-mse-range.png")
     plots.mse_range_plot(entries, proto, ds, out, title=args.title)
@@ -66,7 +79,9 @@ def register(subparsers: Any) -> None:
         default=["leaderboard/results"],
         help="results folders, or folders of them (default leaderboard/results)",
     )
-    p.add_argument("--protocol", help="protocol name when the results hold several")
+    p.add_argument(
+        "--protocol", help="protocol name when the results hold several (default: the most complete, e.g. quick)"
+    )
     p.add_argument("--out", help="PNG path (default <dataset>-<protocol>-mse-range.png)")
     p.add_argument("--title")
     p.set_defaults(func=cmd_mse_range)

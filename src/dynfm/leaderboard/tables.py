@@ -246,16 +246,24 @@ CSV_FIELDS = [
 ]
 
 
-def write_csv(entries: list[Entry], path: str | Path) -> None:
-    """The long table, one row per entry (what a user would load into pandas)."""
+def write_csv(
+    entries: list[Entry], path: str | Path, extra: dict[tuple[str, str], dict[str, Any]] | None = None
+) -> None:
+    """The long table, one row per entry (what a user would load into pandas).
+
+    ``extra`` adds per-(protocol, model) columns (the fev-style statistics) to every row of that
+    model in that protocol, after the entry's own columns."""
     path = Path(path)
+    extra = extra or {}
+    extra_fields = list(dict.fromkeys(k for v in extra.values() for k in v))
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS + extra_fields)
         w.writeheader()
         for e in entries:
             d = asdict(e)
-            w.writerow({k: ("" if d[k] is None else d[k]) for k in CSV_FIELDS})
+            d.update(extra.get((e.protocol, e.model), {}))
+            w.writerow({k: ("" if d.get(k) is None else d[k]) for k in CSV_FIELDS + extra_fields})
     tmp.replace(path)
 
 

@@ -21,20 +21,21 @@ reason, each naming the file, line and field — unless:
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
-from collections import Counter
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dynfm import __version__
-from dynfm.harness import runner
 from dynfm.harness.protocol import Protocol, load_protocol
-from dynfm.harness.results_file import RESULTS_FILE, ResultsFile, run_key
+from dynfm.harness.results_file import RESULTS_FILE, run_key
 from dynfm.harness.runner import STATUSES
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
-from dynfm.harness.submission import Submission, SubmissionError, load_submission
+from dynfm.harness.submission import Submission, SubmissionError, kind_hint, load_submission
 
 NUM = (int, float)
 # field -> (accepted types, may be null)
@@ -65,25 +66,127 @@ MAX_LISTED = 5
 
 @dataclass
 class Report:
-    """The verdict on one results folder."""
+    """The verdict on one results folder, kept per protocol.
+
+    A problem of the folder itself (``submission.yaml``, the leakage flag, no records) refuses the
+    whole folder; a problem of a record refuses only that record's protocol cell (this
+    submission's runs of that protocol), so a stale smoke record no longer throws out the valid
+    quick records beside it."""
 
     folder: Path
     submission: Submission | None = None
     records: list[dict[str, Any]] = field(default_factory=list)
-    protocols: dict[str, Protocol] = field(default_factory=dict)
-    errors: list[str] = field(default_factory=list)
+    protocols: dict[str, Protocol] = field(default_factory=dict)  # the protocols whose cell is valid
+    folder_errors: list[str] = field(default_factory=list)
+    cell_errors: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def errors(self) -> list[str]:
+        return self.folder_errors + [e for p in sorted(self.cell_errors) for e in self.cell_errors[p]]
 
     @property
     def ok(self) -> bool:
         return not self.errors
 
+    @property
+    def usable(self) -> bool:
+        """Some protocol cell of this folder may be ranked."""
+        return not self.folder_errors and bool(self.protocols)
+
+    @property
+    def refused_protocols(self) -> list[str]:
+        return sorted(self.cell_errors)
+
+    @property
+    def valid_records(self) -> list[dict[str, Any]]:
+        if self.folder_errors:
+            return []
+        return [r for r in self.records if r.get("protocol") in self.protocols]
+
+    def cell_error(self, protocol: str | None, message: str) -> None:
+        if protocol is None:
+            self.folder_errors.append(message)
+        else:
+            self.cell_errors.setdefault(protocol, []).append(message)
+
     def __str__(self) -> str:
         if self.ok:
             protos = ", ".join(sorted(self.protocols)) or "no protocol"
             return f"{self.folder}: valid ({len(self.records)} runs; protocol {protos})"
-        lines = [f"{self.folder}: refused ({len(self.errors)} problem{'s' if len(self.errors) > 1 else ''})"]
-        lines += [f"  - {e}" for e in self.errors]
+        n = len(self.errors)
+        verdict = "refused" if not self.usable else "partly refused"
+        lines = [f"{self.folder}: {verdict} ({n} problem{'s' if n > 1 else ''})"]
+        lines += [f"  - {e}" for e in self.folder_errors]
+        for p in sorted(set(self.cell_errors) | set(self.protocols)):
+            if p in self.cell_errors:
+                lines.append(f"  protocol {p}: refused, its runs are left out")
+                lines += [f"  - {e}" for e in self.cell_errors[p]]
+            else:
+                k = sum(r.get("protocol") == p for r in self.records)
+                lines.append(f"  protocol {p}: valid ({k} runs)")
         return "\n".join(lines)
+
+
+def published_sha256(spec: str, preset: str | None) -> str | None:
+    """sha256 of the published manifest of (dataset, preset) in this repository; None if none.
+
+    Validation compares records with what the repository publishes, never with a local build:
+    it needs no data, and it cannot be fooled by a stale cache."""
+    from dynfm.data import registry
+
+    try:
+        path = registry.resolve(spec).published_manifest_for(preset)
+    except (FileNotFoundError, KeyError, ValueError):
+        return None
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+
+
+def _published_path(spec: str, preset: str | None) -> str:
+    from dynfm.data import registry
+
+    try:
+        return str(registry.resolve(spec).published_manifest_for(preset))
+    except (FileNotFoundError, KeyError, ValueError):
+        return "its published manifest"
+
+
+_PROTO_RE = re.compile(rb'"protocol"\s*:\s*"([A-Za-z0-9._-]+)"')
+
+
+def read_records(path: Path) -> tuple[list[tuple[int, dict[str, Any]]], list[tuple[str | None, str]]]:
+    """(line, record) of every complete JSON line, and (protocol or None, problem) of the others.
+
+    Unlike `ResultsFile.read` it reads past a bad line, so that the bad line refuses only its own
+    protocol cell (found in the raw text where it can be) and every other problem is reported too."""
+    data = path.read_bytes()
+    raw = data.split(b"\n")
+    tail = raw.pop()  # after the last newline: empty unless the last line was cut
+    good: list[tuple[int, dict[str, Any]]] = []
+    bad: list[tuple[str | None, str]] = []
+
+    def proto_of(b: bytes) -> str | None:
+        m = _PROTO_RE.search(b)
+        return m.group(1).decode() if m else None
+
+    for i, line in enumerate(raw, 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            msg = getattr(exc, "msg", str(exc))
+            bad.append((proto_of(line), f"{path}: line {i}: not valid JSON ({msg}); fix: delete the line and rerun "
+                                         "`dynfm bench run` for its model and protocol (it reruns the missing run)"))
+            continue
+        if not isinstance(rec, dict):
+            bad.append((None, f"{path}: line {i}: not a JSON object; fix: delete the line"))
+            continue
+        good.append((i, rec))
+    if tail.strip():
+        bad.append((proto_of(tail), f"{path}: line {len(raw) + 1} is cut (no newline, {len(tail)} bytes): a killed "
+                                    "run; fix: a rerun of `dynfm bench run` repairs it (the fragment is kept in "
+                                    "results.jsonl.cut)"))
+    return good, bad
 
 
 def _finite(v: Any) -> bool:
@@ -161,161 +264,198 @@ def check_record(rec: dict[str, Any], line: int, where: str, sub_name: str | Non
     return errs
 
 
+def _lines(lines: list[int]) -> str:
+    """``line 3`` or ``line 3 (+41 more records)``: where a problem is, without listing 42 lines."""
+    return f"line {lines[0]}" + (f" (+{len(lines) - 1} more records)" if len(lines) > 1 else "")
+
+
 def validate_folder(
     folder: str | Path,
     *,
     protocol_loader: Callable[[str], Protocol] = load_protocol,
     current_sha: Callable[[str, str | None], str | None] | None = None,
 ) -> Report:
-    """Validate one ``leaderboard/results/<name>/`` folder; never raises for bad content."""
+    """Validate one ``leaderboard/results/<name>/`` folder; never raises for bad content.
+
+    Records are compared with the protocols (``benchmark/*.yaml``) and the published dataset
+    manifests (``datasets/<id>/vN/[presets/<preset>/]manifest.json``) of this repository
+    (``current_sha`` overrides the latter, for tests): nothing needs to be built."""
     folder = Path(folder)
     rep = Report(folder=folder)
-    sha_of = current_sha or (lambda spec, preset: runner.current_dataset_sha256(spec, preset))
+    sha_of = current_sha or published_sha256
     try:
         rep.submission = load_submission(folder / SUBMISSION_FILE)
     except (SubmissionError, FileNotFoundError) as exc:
-        rep.errors.append(str(exc))
+        rep.folder_errors.append(str(exc))
     res_path = folder / RESULTS_FILE
     if not res_path.exists():
-        rep.errors.append(f"{res_path}: results.jsonl not found (run `dynfm bench run` first)")
+        rep.folder_errors.append(f"{res_path}: results.jsonl not found (run `dynfm bench run` first)")
         return rep
-    try:
-        rep.records = ResultsFile(res_path).read()
-    except ValueError as exc:
-        rep.errors.append(str(exc))
+    good, bad = read_records(res_path)
+    for proto, msg in bad:
+        rep.cell_error(proto, msg)
+    if not good and not bad:
+        rep.folder_errors.append(f"{res_path}: no records")
         return rep
-    if not rep.records:
-        rep.errors.append(f"{res_path}: no records")
-        return rep
+    rep.records = [r for _, r in good]
     sub = rep.submission
-    schema_ok = True
-    for i, rec in enumerate(rep.records, 1):
+    by_proto: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    malformed: set[str] = set()
+    for i, rec in good:
+        p = rec.get("protocol")
         errs = check_record(rec, i, str(res_path), sub.name if sub else None)
-        rep.errors += errs
-        schema_ok &= not errs
-    if not schema_ok:
-        return rep
+        for e in errs:
+            rep.cell_error(p if isinstance(p, str) else None, e)
+        if isinstance(p, str):
+            by_proto.setdefault(p, []).append((i, rec))
+            if errs:
+                malformed.add(p)
+    for pname, items in sorted(by_proto.items()):
+        if pname in malformed:  # the cell checks below assume well-formed records
+            continue
+        _check_cell(rep, pname, items, res_path, protocol_loader, sha_of)
+    if sub is not None and sub.trained_on_eval_data and sub.kind != "reference":
+        rep.folder_errors.append(
+            f"{folder / SUBMISSION_FILE}: field 'trained_on_eval_data' is true: a model that "
+            "saw evaluation data is not ranked (list it as kind: reference, or retrain)"
+        )
+    for p in rep.cell_errors:
+        rep.protocols.pop(p, None)
+    return rep
 
-    # duplicates
+
+def _check_cell(
+    rep: Report,
+    pname: str,
+    items: list[tuple[int, dict[str, Any]]],
+    res_path: Path,
+    protocol_loader: Callable[[str], Protocol],
+    sha_of: Callable[[str, str | None], str | None],
+) -> None:
+    """Every check of one protocol cell: this submission's records of protocol ``pname``."""
+    sub = rep.submission
+    recs = [r for _, r in items]
+    model = recs[0]["model"]
+    rerun = f"`dynfm bench run --model {model} --protocol {pname}`"
+
+    def err(msg: str) -> None:
+        rep.cell_error(pname, msg)
+
     seen: dict[tuple, int] = {}
-    for i, rec in enumerate(rep.records, 1):
+    for i, rec in items:
         k = run_key(rec)
         if k in seen:
-            rep.errors.append(
+            err(
                 f"{res_path}: line {i} duplicates line {seen[k]} (dataset {rec['dataset']}, "
-                f"fraction {rec['fraction']:g}, repeat {rec['repeat']})"
+                f"fraction {rec['fraction']:g}, repeat {rec['repeat']}); fix: delete one of the two lines"
             )
         else:
             seen[k] = i
-
-    # failures
-    failed = [(i, r) for i, r in enumerate(rep.records, 1) if r["status"] == "failed"]
+    failed = [(i, r) for i, r in items if r["status"] == "failed"]
     if failed:
         i, r = failed[0]
-        rep.errors.append(
-            f"{res_path}: {len(failed)} run(s) failed, e.g. line {i}: {r.get('error')} "
-            "(fix the model, then `dynfm bench run ... --retry-failed`)"
+        err(
+            f"{res_path}: {len(failed)} run(s) failed, e.g. line {i}: field 'error' is {r.get('error')!r}; "
+            f"fix: fix the model, then {rerun[:-1]} --retry-failed`"
         )
-
-    # versions
-    bad_versions = Counter(v for r in rep.records if (v := r["dynfm_version"]) and version_compatible(v))
-    for v in sorted(bad_versions):
-        rep.errors.append(f"{res_path}: {bad_versions[v]} record(s) {version_compatible(v)}")
-
-    # protocol coverage, hashes
-    by_proto: dict[str, list[dict[str, Any]]] = {}
-    for r in rep.records:
-        by_proto.setdefault(r["protocol"], []).append(r)
-    evaluated: set[str] = set()
-    for pname, recs in sorted(by_proto.items()):
-        try:
-            proto = protocol_loader(pname)
-        except (FileNotFoundError, ValueError) as exc:
-            rep.errors.append(f"{res_path}: records of protocol {pname!r} cannot be checked: {exc}")
-            continue
-        hashes = sorted({r["protocol_sha256"] for r in recs})
-        if hashes != [proto.sha256]:
-            old = ", ".join(h for h in hashes if h != proto.sha256)
-            rep.errors.append(
-                f"{res_path}: records of protocol {pname} have protocol_sha256 {old}, but "
-                f"{proto.path} hashes to {proto.sha256}: rerun under the current protocol"
+    bad_versions: dict[str, list[int]] = {}
+    for i, r in items:
+        if version_compatible(r["dynfm_version"]):
+            bad_versions.setdefault(r["dynfm_version"], []).append(i)
+    for v, ls in sorted(bad_versions.items()):
+        err(f"{res_path}: {_lines(ls)}: field 'dynfm_version': records {version_compatible(v)}; fix: rerun {rerun}")
+    try:
+        proto = protocol_loader(pname)
+    except (FileNotFoundError, ValueError) as exc:
+        err(
+            f"{res_path}: {_lines([i for i, _ in items])}: field 'protocol' is {pname!r}, which cannot be checked: "
+            f"{exc}; fix: run a protocol of benchmark/, or give this one's file (--protocol path/to/{pname}.yaml)"
+        )
+        return
+    stale = [i for i, r in items if r["protocol_sha256"] != proto.sha256]
+    if stale:
+        old = ", ".join(sorted({r["protocol_sha256"] for r in recs} - {proto.sha256}))
+        err(
+            f"{res_path}: {_lines(stale)}: field 'protocol_sha256' is {old}, but {proto.path} hashes to "
+            f"{proto.sha256}: the protocol changed since these runs; fix: move this protocol's records out and "
+            f"rerun under the current protocol ({rerun})"
+        )
+        return
+    rep.protocols[pname] = proto
+    zero_shot = all(float(r["fraction"]) == 0.0 for r in recs)
+    if zero_shot and sub is not None and sub.kind in ("from-scratch", "fine-tuned"):
+        fits = kind_hint(pretrained=sub.kind == "fine-tuned", trains=False)
+        err(f"{res_path}: a {sub.kind} submission must train, but every record of protocol {pname} is at fraction 0; "
+            f"a model that does not train is kind {fits}")
+    if not zero_shot and sub is not None and sub.kind == "training-free":
+        err(f"{res_path}: a training-free submission does not train, but protocol {pname} has records at fractions "
+            "> 0; a model that trains is kind from-scratch (fine-tuned if it was pretrained)")
+    expected = {(d.id, d.preset, round(f, 6), r) for d, f, r in proto.cells(zero_shot)}
+    got = {(r["dataset"], r.get("preset"), round(float(r["fraction"]), 6), r["repeat"]) for r in recs}
+    missing, extra = sorted(expected - got, key=str), sorted(got - expected, key=str)
+    if missing:
+        err(
+            f"{res_path}: protocol {pname} is not fully covered: {len(missing)} of "
+            f"{len(expected)} runs missing, e.g. {_cells(missing)}; fix: rerun {rerun} (it runs only what is missing)"
+        )
+    if extra:
+        err(f"{res_path}: {len(extra)} run(s) are not in protocol {pname}: {_cells(extra)}; fix: delete their lines")
+    for i, r in items:
+        if (r["c"], r["m"]) != (proto.c, proto.m):
+            err(
+                f"{res_path}: line {i}: fields 'c', 'm' are {r['c']}, {r['m']}; protocol {pname} has "
+                f"c={proto.c}, m={proto.m}; fix: rerun {rerun}"
             )
-            continue
-        rep.protocols[pname] = proto
-        evaluated |= {d.id for d in proto.datasets}
-        zero_shot = all(float(r["fraction"]) == 0.0 for r in recs)
-        if zero_shot and sub is not None and sub.kind in ("from-scratch", "fine-tuned"):
-            rep.errors.append(f"{res_path}: a {sub.kind} submission must train, but every record is at fraction 0")
-        expected = {(d.id, d.preset, round(f, 6), r) for d, f, r in proto.cells(zero_shot)}
-        got = {(r["dataset"], r.get("preset"), round(float(r["fraction"]), 6), r["repeat"]) for r in recs}
-        missing, extra = sorted(expected - got, key=str), sorted(got - expected, key=str)
-        if missing:
-            rep.errors.append(
-                f"{res_path}: protocol {pname} is not fully covered: {len(missing)} of "
-                f"{len(expected)} runs missing, e.g. {_cells(missing)} (rerun `dynfm bench run`)"
-            )
-        if extra:
-            rep.errors.append(f"{res_path}: {len(extra)} run(s) are not in protocol {pname}: {_cells(extra)}")
-        for r in recs:
-            if (r["c"], r["m"]) != (proto.c, proto.m):
-                rep.errors.append(
-                    f"{res_path}: a record has c={r['c']}, m={r['m']}; protocol {pname} has c={proto.c}, m={proto.m}"
-                )
-                break
-
+            break
     # one set of pretrained weights per protocol: records of two checkpoints are two models
-    by_proto: dict[str, set[str | None]] = {}
-    for r in rep.records:
+    ckpt: dict[str | None, int] = {}
+    for i, r in items:
         if r.get("status") == "ok":
-            by_proto.setdefault(r["protocol"], set()).add(r.get("checkpoint_sha256"))
-    for pname, shas in sorted(by_proto.items()):
-        if len(shas) > 1:
-            listed = ", ".join(sorted(s[:12] + "…" if s else "none recorded" for s in shas))
-            rep.errors.append(
-                f"{res_path}: protocol {pname}: runs used different pretrained checkpoints (checkpoint_sha256 "
-                f"{listed}); rerun them all on one checkpoint, or submit each checkpoint under its own name"
-            )
-
-    # dataset versions
-    by_ds: dict[tuple[str, str | None], set[str]] = {}
-    for r in rep.records:
-        by_ds.setdefault((r["dataset"], r.get("preset")), set()).add(r["dataset_sha256"])
+            ckpt.setdefault(r.get("checkpoint_sha256"), i)
+    if len(ckpt) > 1:
+        listed = "; ".join(
+            f"line {i}: {s[:12] + '…' if s else 'none recorded'}" for s, i in sorted(ckpt.items(), key=lambda kv: kv[1])
+        )
+        err(
+            f"{res_path}: protocol {pname}: field 'checkpoint_sha256': runs used different pretrained checkpoints "
+            f"({listed}); fix: rerun them all on one checkpoint, or submit each checkpoint under its own name"
+        )
+    # dataset versions: the published manifest of the repository, never a local build
+    by_ds: dict[tuple[str, str | None], dict[str, list[int]]] = {}
+    for i, r in items:
+        by_ds.setdefault((r["dataset"], r.get("preset")), {}).setdefault(r["dataset_sha256"], []).append(i)
     for (ds, preset), shas in sorted(by_ds.items(), key=str):
         label = ds + (f" (preset {preset})" if preset else "")
+        build = f"`dynfm datasets build {ds}{' --preset ' + preset if preset else ''} --force`"
         try:
             cur = sha_of(ds, preset)
         except Exception as exc:  # noqa: BLE001 - a broken definition is a reason, not a crash
-            rep.errors.append(f"{res_path}: dataset {label}: cannot read its current manifest: {exc}")
+            where = _lines(sorted(sum(shas.values(), [])))
+            err(f"{res_path}: {where}: dataset {label}: cannot read its manifest: {exc}")
             continue
         if cur is None:
-            rep.errors.append(
-                f"{res_path}: dataset {label}: no current manifest to compare with "
-                f"(build it: `dynfm datasets build {ds}`)"
+            err(
+                f"{res_path}: {_lines(sorted(sum(shas.values(), [])))}: field 'dataset_sha256': dataset {label} has "
+                f"no published manifest ({_published_path(ds, preset)}), so no current manifest to compare with; "
+                f"fix: build it ({build}) and commit its manifest.json there, or run a protocol whose datasets "
+                "are published"
             )
             continue
-        for s in sorted(shas - {cur}):
-            rep.errors.append(
-                f"{res_path}: dataset {label}: results were computed on manifest sha256 {s}, "
-                f"but the current manifest has sha256 {cur}: rerun on the current version"
-            )
-
-    # leakage
-    if sub is not None:
-        if sub.trained_on_eval_data and sub.kind != "reference":
-            rep.errors.append(
-                f"{folder / SUBMISSION_FILE}: field 'trained_on_eval_data' is true: a model that "
-                "saw evaluation data is not ranked (list it as kind: reference, or retrain)"
-            )
-        if sub.kind == "zero-shot":
-            leaked = sorted(
-                {p.split("@")[0] for p in (sub.pretraining_data or [])} & {e.split("@")[0] for e in evaluated}
-            )
-            if leaked:
-                rep.errors.append(
-                    f"{folder / SUBMISSION_FILE}: field 'pretraining_data' names evaluated "
-                    f"dataset(s) {leaked}: that is not zero-shot"
+        for s, ls in sorted(shas.items()):
+            if s != cur:
+                err(
+                    f"{res_path}: {_lines(ls)}: field 'dataset_sha256': results of dataset {label} were computed on "
+                    f"manifest sha256 {s}, but the published manifest ({_published_path(ds, preset)}) has sha256 "
+                    f"{cur}; fix: rebuild ({build}), delete these lines and rerun on the current version ({rerun})"
                 )
-    return rep
+    if sub is not None and sub.kind == "zero-shot":
+        evaluated = {d.id.split("@")[0] for d in proto.datasets}
+        leaked = sorted({p.split("@")[0] for p in (sub.pretraining_data or [])} & evaluated)
+        if leaked:
+            err(
+                f"{rep.folder / SUBMISSION_FILE}: field 'pretraining_data' names evaluated "
+                f"dataset(s) {leaked} of protocol {pname}: that is not zero-shot"
+            )
 
 
 def _cells(cells: list[tuple]) -> str:

@@ -7,6 +7,11 @@ that keeps the targets O(1) and makes "stay put" the easy default). Adam, mini-b
 from all windows of the training set, early stopping on the validation one-step loss with the
 best weights restored. Windows are gathered by index per batch, so the design matrix of a large
 training set is never materialized.
+
+``max_steps`` caps the optimizer steps (a budget that does not depend on the machine's speed);
+``max_seconds`` is only a guard, and ``fit_info()`` says which of them stopped the fit.
+``fnn-paper`` (:class:`FNNPaper`) is the paper's FNN as it describes it: the standardized next
+state as the target (``target="next"``), not the increment.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ class _Windows:
         self.n = len(ts) * self.per
         self.mu, self.sd, self.dmu, self.dsd = mu, sd, dmu, dsd
 
+    next_state = False  # target: the standardized next state instead of the increment
+
     def batch(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         traj = idx // self.per
         start = idx % self.per
@@ -44,6 +51,8 @@ class _Windows:
         z = torch.cat([self.x[traj[:, None], steps], self.u[traj[:, None], steps]], dim=-1)
         feats = ((z - self.mu) / self.sd).reshape(len(idx), -1)
         nxt = self.x[traj, start + self.w]
+        if self.next_state:
+            return feats, (nxt - self.mu[: nxt.shape[1]]) / self.sd[: nxt.shape[1]]
         last = self.x[traj, start + self.w - 1]
         return feats, (nxt - last - self.dmu) / self.dsd
 
@@ -66,6 +75,8 @@ class FNN:
         weight_decay: float = 0.0,
         max_seconds: float | None = None,
         seed: int = 0,
+        max_steps: int | None = None,
+        target: str = "increment",
     ) -> None:
         if int(window) < 1 or not hidden or any(int(h) < 1 for h in hidden):
             raise ValueError(f"fnn: window must be >= 1 and hidden a list of positive widths, got {window}, {hidden}")
@@ -77,8 +88,17 @@ class FNN:
         self.patience = int(patience)
         self.steps_per_epoch = steps_per_epoch
         self.weight_decay = float(weight_decay)
+        if max_seconds is not None and not float(max_seconds) > 0:
+            raise ValueError(f"fnn: max_seconds must be > 0 (a budget in which no step fits), got {max_seconds}")
+        if max_steps is not None and int(max_steps) < 1:
+            raise ValueError(f"fnn: max_steps must be >= 1 (a budget of no optimizer step), got {max_steps}")
+        if target not in ("increment", "next"):
+            raise ValueError(f"fnn: target must be 'increment' or 'next', got {target!r}")
         self.max_seconds = max_seconds
+        self.max_steps = None if max_steps is None else int(max_steps)
+        self.target = target
         self.seed = seed
+        self._fit_info: dict[str, object] | None = None
         self.net: nn.Sequential | None = None
         self.n_params = 0
         self.history: list[dict[str, float]] = []
@@ -108,6 +128,9 @@ class FNN:
         dsd = torch.tensor(np.maximum(d.std(0), 1e-6), dtype=torch.float32)
         tr = _Windows(train, w, mu, sd, dmu, dsd)
         va = _Windows(val, w, mu, sd, dmu, dsd) if val is not None and len(val) and val.L > w else None
+        for win in (tr, va):
+            if win is not None:
+                win.next_state = self.target == "next"
         net = self.build_net(w * (train.d_x + train.d_u), train.d_x)
         opt = torch.optim.Adam(net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
         per_epoch = math.ceil(tr.n / self.batch_size)
@@ -118,18 +141,26 @@ class FNN:
             val_idx = torch.randperm(va.n, generator=gen)[: min(va.n, 20_000)]
         best, best_state, bad = math.inf, None, 0
         self.history = []
+        planned = self.max_epochs * per_epoch
+        if self.max_steps is not None:
+            planned = min(planned, self.max_steps)
+        steps, stopped_by = 0, "schedule"
         for epoch in range(self.max_epochs):
             net.train()
             perm = torch.randint(0, tr.n, (per_epoch * self.batch_size,), generator=gen)
             total = 0.0
-            for i in range(per_epoch):
+            n_here = min(per_epoch, planned - steps)
+            if n_here <= 0:
+                break
+            for i in range(n_here):
                 feats, tgt = tr.batch(perm[i * self.batch_size : (i + 1) * self.batch_size])
                 loss = ((net(feats) - tgt) ** 2).mean()
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 total += float(loss.detach())
-            rec = {"epoch": epoch + 1, "train_loss": total / per_epoch}
+            steps += n_here
+            rec = {"epoch": epoch + 1, "train_loss": total / n_here}
             if val_idx is not None:
                 net.eval()
                 with torch.no_grad():
@@ -145,24 +176,44 @@ class FNN:
                 else:
                     bad += 1
             self.history.append(rec)
+            if steps >= planned:
+                break
             if val_idx is not None and bad >= self.patience:
+                stopped_by = "patience"
                 break
             if self.max_seconds is not None and time.perf_counter() - t0 >= self.max_seconds:
+                stopped_by = "max_seconds"
                 break
         if best_state is not None:
             net.load_state_dict(best_state)
         net.eval()
+        self._fit_info = {
+            "steps_planned": int(planned),
+            "steps": int(steps),
+            "epochs": len(self.history),
+            "peak_lr": self.lr,
+            "stopped_by": stopped_by,
+            "best_val": None if not math.isfinite(best) else float(best),
+            "train_seconds": round(time.perf_counter() - t0, 2),
+        }
         self.net, self.w = net, w
         self._norm = (mu, sd, dmu, dsd)
         self.d_x, self.d_u = train.d_x, train.d_u
         self.n_params = sum(p.numel() for p in net.parameters())
 
+    def fit_info(self) -> dict[str, object] | None:
+        """What the last fit ran (for the results record): steps planned and run, the stop."""
+        return self._fit_info
+
     def _step(self, xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
         mu, sd, dmu, dsd = self._norm
         z = torch.from_numpy(np.concatenate([xw, uw], axis=-1).astype(np.float32))
         with torch.no_grad():
-            d = self.net(((z - mu) / sd).reshape(z.shape[0], -1)) * dsd + dmu
-        return xw[:, -1] + d.numpy()
+            out = self.net(((z - mu) / sd).reshape(z.shape[0], -1))
+        if self.target == "next":
+            dx = out.shape[1]
+            return (out * sd[:dx] + mu[:dx]).numpy()
+        return xw[:, -1] + (out * dsd + dmu).numpy()
 
     def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray:
         if self.net is None:
@@ -171,3 +222,18 @@ class FNN:
         if x.shape[2] != self.d_x or u.shape[2] != self.d_u:
             raise ValueError(f"fnn: fitted for d_x={self.d_x}, d_u={self.d_u}, got d_x={x.shape[2]}, d_u={u.shape[2]}")
         return rollout(self._step, x, u, uf, self.w).astype(np.float32)
+
+
+class FNNPaper(FNN):
+    """``fnn-paper``: the paper's FNN as described — a window of (x, u) pairs to the next state.
+
+    ``fnn`` predicts the standardized increment, which makes "stay put" its default and is what
+    makes it strong; this row shows the paper's findings against the baseline the paper ran.
+    """
+
+    name = "fnn-paper"
+
+    def __init__(self, **kw: object) -> None:
+        if "target" in kw:
+            raise ValueError("fnn-paper: the target is the next state by definition; use fnn for increments")
+        super().__init__(**kw, target="next")  # type: ignore[arg-type]

@@ -26,14 +26,52 @@ import torch
 
 from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.base import check_predict_inputs
-from dynfm.models.transformer import DynTransformer, TransformerConfig, forecast, preset
+from dynfm.models.transformer import (
+    DynTransformer,
+    TransformerConfig,
+    forecast,
+    forecast_autoregressive,
+    preset,
+)
 
 FM_PRE_ENV = "DYNFM_FM_PRE"
 # fp32: exact; bf16: autocast; int8: dynamic quantization of the linear layers (CPU), the
 # lowest batch-1 latency (benchmarks/bench_models.py prints its latency and its MSE change)
 PREDICT_PRECISIONS = ("fp32", "bf16", "int8")
+# "direct": the whole horizon from one forward pass (the paper's); "autoregressive": one state at a
+# time from a sliding window of the last c states, each prediction fed back
+DECODES = ("direct", "autoregressive")
 # released pretrained weights -> the environment variable that points elsewhere
-RELEASE_ENV = {"fm-pre": FM_PRE_ENV, "fm-pre-control": "DYNFM_FM_PRE_CONTROL"}
+RELEASE_ENV = {
+    "fm-pre": FM_PRE_ENV,
+    "fm-pre-control": "DYNFM_FM_PRE_CONTROL",
+    "fm-pre-mech": "DYNFM_FM_PRE_MECH",
+}
+
+# Fine-tuning of the second recipe (docs/recipe.md): a step budget that does not shrink with the
+# training set, warm-up 5 % of it, the benchmark's MSE as loss (pool-standardized units) and as
+# validation (dataset units), the protocol's context, best-validation weights.
+R2_FINETUNE: dict[str, Any] = {
+    "lr": 3e-4,
+    "steps": 500,
+    "epochs": None,
+    "batch_size": 32,
+    "warmup_frac": 0.05,
+    "min_lr_ratio": 0.1,
+    "weight_decay": 0.01,
+    "state_noise": 0.0,
+    "huber_delta": None,
+    "loss_units": "data",
+    "val_metric": "mse",
+    "seq_len": 64,
+    "ctx_min": 32,
+    "ctx_max": 32,
+    "val_context": 32,
+    "val_every": 50,
+    "patience": None,
+    "ckpt_every": 10**9,
+    "precision": "auto",
+}
 
 
 def default_checkpoint_dir(release: str = "fm-pre") -> Path:
@@ -57,6 +95,57 @@ def _train_config_fields() -> set[str]:
     return {f.name for f in fields(TrainConfig)}
 
 
+class PoolScaler:
+    """Per-dimension standardization by a training pool's statistics (the benchmark's ``nmse`` units).
+
+    The second recipe fine-tunes and predicts in these units, so that the loss weighs every state
+    dimension as ``nmse`` does and the context's level and scale mean the same on every dataset.
+    Identity (``None`` statistics) until :meth:`fit` sees a pool.
+    """
+
+    def __init__(self) -> None:
+        self.x_mean: np.ndarray | None = None
+        self.x_std: np.ndarray | None = None
+        self.u_mean: np.ndarray | None = None
+        self.u_std: np.ndarray | None = None
+
+    @staticmethod
+    def _std(v: list[float] | np.ndarray) -> np.ndarray:
+        s = np.asarray(v, dtype=np.float32)
+        return np.where(s > 1e-8, s, 1.0).astype(np.float32)
+
+    def fit(self, ts: TrajectorySet) -> None:
+        st = ts.stats or {}
+        if not st:
+            from dynfm.data.trajectory import compute_stats
+
+            st = compute_stats(ts.x, ts.u)
+        self.x_mean = np.asarray(st["x_mean"], np.float32)
+        self.x_std = self._std(st["x_std"])
+        self.u_mean = np.asarray(st["u_mean"], np.float32)
+        self.u_std = self._std(st["u_std"])
+
+    @property
+    def active(self) -> bool:
+        return self.x_std is not None
+
+    def x(self, x: np.ndarray) -> np.ndarray:
+        return x if self.x_std is None else ((x - self.x_mean) / self.x_std).astype(np.float32)
+
+    def u(self, u: np.ndarray) -> np.ndarray:
+        return u if self.u_std is None else ((u - self.u_mean) / self.u_std).astype(np.float32)
+
+    def x_back(self, x: np.ndarray) -> np.ndarray:
+        return x if self.x_std is None else (x * self.x_std + self.x_mean).astype(np.float32)
+
+    def apply(self, ts: TrajectorySet) -> TrajectorySet:
+        """A copy of ``ts`` in pool units (``extra`` columns, e.g. a mixed corpus's ``d_x``, kept)."""
+        out = TrajectorySet(
+            x=self.x(ts.x), u=self.u(ts.u), dt=ts.dt, ids=ts.ids, params=ts.params, meta=dict(ts.meta), extra=ts.extra
+        )
+        return out
+
+
 class _ShapeCachedNet:
     """Calls the predictor's traced network for the shape of the features it is given."""
 
@@ -74,6 +163,7 @@ class TransformerPredictor:
     kind = "from-scratch"
     # fit() defaults (overridable by keyword); see baselines/<name>/config.yaml
     train_defaults: dict[str, Any] = {}
+    standardize_default = False  # the second recipe fits in the training pool's units
 
     def __init__(
         self,
@@ -87,8 +177,13 @@ class TransformerPredictor:
         train_kwargs: dict[str, Any] | None = None,
         out_dir: str | None = None,
         verbose: bool = False,
+        standardize: bool = False,
+        decode: str = "direct",
     ) -> None:
         known = _train_config_fields()
+        if decode not in DECODES:
+            raise ValueError(f"{self.name}: decode must be one of {', '.join(DECODES)}, got {decode!r}")
+        self.decode = decode
         unknown = sorted(set(train_kwargs or {}) - known)
         if unknown:
             raise ValueError(f"{self.name}: unknown training options {unknown}; known: {sorted(known)}")
@@ -119,6 +214,9 @@ class TransformerPredictor:
         self.verbose = verbose
         self.n_params = model.n_params
         self.last_fit: Any = None
+        # standardize: fit and predict in the training pool's units (the second recipe)
+        self.standardize = bool(standardize)
+        self.scaler = PoolScaler()
 
     # -------------------------------------------------------------- fit
     def _train(self, train: TrajectorySet, val: TrajectorySet, seed: int) -> None:
@@ -127,9 +225,16 @@ class TransformerPredictor:
 
         self._traced.clear()  # traced copies hold the old weights as constants
         self._quantized = None
+        self.scaler = PoolScaler()
         if len(train) == 0:
             return
         cfg = TrainConfig(**{**self.train_kwargs, "seed": int(seed)})
+        val_scale = None
+        if self.standardize:
+            self.scaler.fit(train)
+            train = self.scaler.apply(train)
+            val = self.scaler.apply(val) if val is not None and len(val) else val
+            val_scale = self.scaler.x_std  # validation MSE in the dataset's own units
         torch.manual_seed(seed)
         self.last_fit = run_training(
             self.model,
@@ -139,8 +244,26 @@ class TransformerPredictor:
             out_dir=self.out_dir,
             resume=False,
             log=print if self.verbose else None,
+            val_scale=val_scale,
         )
         self.model.eval()
+
+    def fit_info(self) -> dict[str, Any] | None:
+        """What the last fit ran, for the results record: steps planned and run, peak lr, the stop."""
+        r = self.last_fit
+        if r is None:
+            return None
+        return {
+            "steps_planned": int(r.steps_planned),
+            "steps": int(r.steps),
+            "warmup_steps": int(r.warmup_steps),
+            "peak_lr": float(r.peak_lr),
+            "stopped_by": r.stopped_by,
+            "best_step": r.best_step,
+            "best_val": None if r.best_val is None else float(r.best_val),
+            "train_seconds": round(float(r.wall_seconds), 2),
+            "tokens": int(r.tokens),
+        }
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
         self._train(train, val, seed)
@@ -177,6 +300,8 @@ class TransformerPredictor:
         return self._traced[key]
 
     def _forecast_fn(self) -> Any:
+        if self.decode == "autoregressive":
+            return forecast_autoregressive
         if self.jit_model and self.predict_precision in ("fp32", "int8"):
 
             def call(model: Any, x: torch.Tensor, u: torch.Tensor, uf: torch.Tensor) -> torch.Tensor:
@@ -219,15 +344,19 @@ class TransformerPredictor:
             torch.inference_mode(),
             torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.predict_precision == "bf16"),
         ):
+            if self.scaler.active:
+                x, u, uf = self.scaler.x(x), self.scaler.u(u), self.scaler.u(uf)
             for s in range(0, x.shape[0], self.batch_size):
                 e = min(x.shape[0], s + self.batch_size)
                 pred = self._forecast_fn()(
                     self.model,
-                    torch.from_numpy(x[s:e]).to(self.device),
-                    torch.from_numpy(u[s:e]).to(self.device),
-                    torch.from_numpy(uf[s:e]).to(self.device),
+                    torch.from_numpy(np.ascontiguousarray(x[s:e])).to(self.device),
+                    torch.from_numpy(np.ascontiguousarray(u[s:e])).to(self.device),
+                    torch.from_numpy(np.ascontiguousarray(uf[s:e])).to(self.device),
                 )
                 out[s:e] = pred.float().cpu().numpy()
+            if self.scaler.active:
+                out = self.scaler.x_back(out)
         if not np.all(np.isfinite(out)):
             raise RuntimeError(f"{self.name}: the model produced NaN/inf predictions")
         return out
@@ -309,6 +438,8 @@ class FMFinetuned(TransformerPredictor):
         jit_model: bool = False,
         out_dir: str | None = None,
         verbose: bool = False,
+        standardize: bool | None = None,
+        decode: str = "direct",
         **train_kwargs: Any,
     ) -> None:
         model, meta = load_pretrained(checkpoint, self.release)
@@ -325,6 +456,8 @@ class FMFinetuned(TransformerPredictor):
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,
+            standardize=self.standardize_default if standardize is None else standardize,
+            decode=decode,
         )
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
@@ -347,6 +480,29 @@ class FMFinetunedControl(FMFinetuned):
     name = "fm-ft-control"
     pretraining_data = ["rkhs-pretrain", "rkhs-control"]
     release = "fm-pre-control"
+
+
+class FMPretrainedMech(FMPretrained):
+    """``fm-pre-mech``: pretrained on ``rkhs-mech`` (second-order fields with inputs), zero-shot.
+
+    The second recipe's network (residual head, level/scale inputs), grown from the first
+    recipe's ``fm-pre`` weights and pretrained further on the mechanical corpus; its card in
+    ``baselines/fm-pre-mech/`` gives every stage.
+    """
+
+    name = "fm-pre-mech"
+    pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
+    release = "fm-pre-mech"
+
+
+class FMFinetunedMech(FMFinetuned):
+    """``fm-ft-mech``: ``fm-pre-mech`` fine-tuned with the second recipe (``R2_FINETUNE``)."""
+
+    name = "fm-ft-mech"
+    pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
+    release = "fm-pre-mech"
+    train_defaults = dict(R2_FINETUNE)
+    standardize_default = True
 
 
 class SmallTransformer(TransformerPredictor):
@@ -382,6 +538,8 @@ class SmallTransformer(TransformerPredictor):
         out_dir: str | None = None,
         verbose: bool = False,
         model_overrides: dict[str, Any] | None = None,
+        standardize: bool | None = None,
+        decode: str = "direct",
         **train_kwargs: Any,
     ) -> None:
         torch.manual_seed(seed)
@@ -397,6 +555,8 @@ class SmallTransformer(TransformerPredictor):
             train_kwargs=train_kwargs,
             out_dir=out_dir,
             verbose=verbose,
+            standardize=self.standardize_default if standardize is None else standardize,
+            decode=decode,
         )
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:

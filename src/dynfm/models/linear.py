@@ -167,3 +167,16 @@ class LinearRegression:
             raise ValueError(f"lr: fitted for d_x={self.d_x}, d_u={self.d_u}, got d_x={x.shape[2]}, d_u={u.shape[2]}")
         pred = rollout(self._step, x.astype(np.float64), u.astype(np.float64), uf.astype(np.float64), self.w)
         return pred.astype(np.float32)
+
+
+class LinearRegressionPaper(LinearRegression):
+    """``lr-paper``: the paper's LR as it describes it — plain least squares, no ridge penalty.
+
+    ``lr`` picks a ridge penalty by validation rollout, which is what makes it strong on smooth
+    simulations; this row shows the paper's findings against the baseline the paper ran.
+    """
+
+    name = "lr-paper"
+
+    def __init__(self, window: int = 32, max_design_elems: int = 20_000_000) -> None:
+        super().__init__(window=window, ridge=0.0, max_design_elems=max_design_elems)

@@ -47,6 +47,10 @@ class TransformerConfig:
     d_ff: int = 384  # hidden width of each block's MLP
     patch: int = 2  # output patch: each position predicts its next `patch` states
     norm_eps: float = 1e-3  # floor of the per-window std, so a constant context cannot blow up
+    # Options of the second recipe (docs/recipe.md); their defaults are the first recipe, so a
+    # checkpoint whose config predates them loads unchanged.
+    residual: bool = False  # predict x[t+1..] as the last observed state plus a correction
+    level_scale: bool = False  # give every token the context's level and scale (per-window stats)
 
     def __post_init__(self) -> None:
         for f in ("max_dx", "max_du", "d_model", "n_layers", "n_heads", "d_ff", "patch"):
@@ -57,21 +61,35 @@ class TransformerConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if not self.norm_eps > 0:
             raise ValueError(f"TransformerConfig.norm_eps must be > 0, got {self.norm_eps}")
+        for f in ("residual", "level_scale"):
+            if not isinstance(getattr(self, f), bool):
+                raise ValueError(f"TransformerConfig.{f} must be true or false, got {getattr(self, f)!r}")
+
+    @property
+    def d_base(self) -> int:
+        """Token features of the first recipe: x·observed [max_dx], observed [1], dim-valid [max_dx],
+        u [max_du], u-valid [max_du]."""
+        return 2 * self.max_dx + 1 + 2 * self.max_du
+
+    @property
+    def d_level(self) -> int:
+        """With ``level_scale``: asinh(mean) and log(std) of the context states and of the actions."""
+        return 2 * (self.max_dx + self.max_du) if self.level_scale else 0
 
     @property
     def d_in(self) -> int:
-        """Token features: x·observed [max_dx], observed [1], dim-valid [max_dx], u [max_du], u-valid."""
-        return 2 * self.max_dx + 1 + 2 * self.max_du
+        return self.d_base + self.d_level
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TransformerConfig:
-        """Strict: an unknown or missing key is an error, so a checkpoint never loads half-right."""
+        """Strict: an unknown key, or a missing key of the first recipe, is an error, so a checkpoint
+        never loads half-right. The later options (``OPTIONAL_KEYS``) default to the first recipe."""
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
-        missing = sorted(names - set(d))
+        missing = sorted(names - set(d) - OPTIONAL_KEYS)
         if unknown or missing:
             raise ValueError(
                 f"transformer config: unknown keys {unknown}, missing keys {missing}; expected {sorted(names)}"
@@ -79,11 +97,19 @@ class TransformerConfig:
         return cls(**d)
 
 
+# Options added after the first checkpoints were released: absent from an old config.json, they
+# take their defaults (the first recipe).
+OPTIONAL_KEYS = frozenset({"residual", "level_scale"})
+
 PRESETS: dict[str, TransformerConfig] = {
     # The paper's model: 20 layers, about 3.4 M parameters.
     "fm-3.4m": TransformerConfig(d_model=128, n_layers=20, n_heads=4, d_ff=384),
     # The paper's small transformer ("ST"): the same architecture, 8 layers, about 200 k parameters.
     "st-200k": TransformerConfig(d_model=48, n_layers=8, n_heads=4, d_ff=144),
+    # The second recipe (docs/recipe.md): the same networks with a residual head and the context's
+    # level and scale as inputs.
+    "fm-3.4m-r2": TransformerConfig(d_model=128, n_layers=20, n_heads=4, d_ff=384, residual=True, level_scale=True),
+    "st-200k-r2": TransformerConfig(d_model=48, n_layers=8, n_heads=4, d_ff=144, residual=True, level_scale=True),
 }
 
 
@@ -184,6 +210,33 @@ class DynTransformer(nn.Module):
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
 
+    def load_grown(self, state: dict[str, torch.Tensor], cfg: TransformerConfig) -> None:
+        """Start from the weights of a network that lacks this one's later options (``OPTIONAL_KEYS``).
+
+        Every tensor is copied as it is, except the embedding's input columns that ``level_scale``
+        adds, which start at zero: at step 0 the network computes what ``cfg``'s did, plus the
+        residual head's "stay put" if that is new. Any other difference is an error naming it.
+        """
+        mine, theirs = self.cfg.to_dict(), cfg.to_dict()
+        diffs = [k for k in mine if k not in OPTIONAL_KEYS and mine[k] != theirs[k]]
+        if diffs:
+            changes = ", ".join(f"{k} ({theirs[k]} -> {mine[k]})" for k in diffs)
+            raise ValueError(f"cannot grow: the configs differ in {changes}")
+        own = self.state_dict()
+        missing = sorted(set(own) - set(state))
+        if missing:
+            raise ValueError(f"cannot grow: the weights lack {missing[:5]}")
+        with torch.no_grad():
+            for k, v in own.items():
+                src = state[k].to(v.dtype)
+                if src.shape == v.shape:
+                    v.copy_(src)
+                elif k in ("embed.hidden.weight", "embed.skip.weight") and src.shape[1] == cfg.d_in < v.shape[1]:
+                    v.zero_()
+                    v[:, : src.shape[1]] = src
+                else:
+                    raise ValueError(f"cannot grow: {k} has shape {tuple(src.shape)}, this network {tuple(v.shape)}")
+
     def forward(self, feats: torch.Tensor) -> torch.Tensor:
         b, t, d = feats.shape
         if d != self.cfg.d_in:
@@ -193,7 +246,27 @@ class DynTransformer(nn.Module):
         h = self.embed(feats) + self.pos[:t].to(feats.dtype)
         for block in self.blocks:
             h = block(h)
-        return self.head(self.ln_f(h)).view(b, t, self.cfg.patch, self.cfg.max_dx)
+        out = self.head(self.ln_f(h)).view(b, t, self.cfg.patch, self.cfg.max_dx)
+        if self.cfg.residual:
+            out = out + last_observed(feats, self.cfg.max_dx)[:, :, None, :]
+        return out
+
+
+def last_observed(feats: torch.Tensor, max_dx: int) -> torch.Tensor:
+    """``[B, T, max_dx]``: at each position, the latest observed (normalized) state at or before it.
+
+    The residual head adds its output to this, so an untrained head predicts "stay put" — the
+    persistence forecast — instead of "the context mean". Positions before any observed state get 0.
+    Read from the features alone (states in columns ``:max_dx``, the observed flag in ``max_dx``),
+    so the network keeps one input and traces as before.
+    """
+    x_in = feats[..., :max_dx]
+    t = feats.shape[1]
+    steps = torch.arange(t, device=feats.device).expand(feats.shape[0], t)
+    idx = torch.where(feats[..., max_dx] > 0.5, steps, torch.full_like(steps, -1))
+    last = torch.cummax(idx, dim=1).values
+    picked = torch.gather(x_in, 1, last.clamp_min(0)[..., None].expand(-1, -1, max_dx))
+    return picked * (last >= 0)[..., None].to(feats.dtype)
 
 
 # ----------------------------------------------------------------------------- windows <-> tokens
@@ -274,7 +347,21 @@ def build_features(
     u_valid[..., :du] = 1.0
     un = (up - u_mean) / u_std * u_valid
 
-    feats = torch.cat([x_in, obs, dim_valid[:, None].expand(b, t, -1), un, u_valid], dim=-1)
+    parts = [x_in, obs, dim_valid[:, None].expand(b, t, -1), un, u_valid]
+    if cfg.level_scale:
+        # The context's level and scale, which the normalization divides out: the dynamics depend on
+        # them (hanging vs upright, actuator gain in physical units). asinh keeps large levels finite.
+        level = torch.cat(
+            [
+                torch.asinh(mean) * dim_valid,
+                torch.log(std).clamp(-8.0, 4.0) * dim_valid,
+                torch.asinh(u_mean[:, 0]) * u_valid[:, 0],
+                torch.log(u_std[:, 0]).clamp(-8.0, 4.0) * u_valid[:, 0],
+            ],
+            dim=-1,
+        )
+        parts.append(level[:, None].expand(b, t, -1))
+    feats = torch.cat(parts, dim=-1)
     return Window(feats=feats, x_norm=x_norm, dim_valid=dim_valid, mean=mean, std=std)
 
 
@@ -307,3 +394,31 @@ def forecast(
     feats = win.feats.to(next(model.parameters()).dtype)
     pred = horizon_from_output((net or model)(feats), c, m).float()
     return (pred * win.std[:, None] + win.mean[:, None])[..., :dx]
+
+
+@torch.no_grad()
+def forecast_autoregressive(
+    model: DynTransformer,
+    x_ctx: torch.Tensor,
+    u_ctx: torch.Tensor,
+    u_future: torch.Tensor,
+    net: Callable[[torch.Tensor], torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """Like :func:`forecast`, one state at a time: each prediction is fed back as observed.
+
+    Every step reads the next state off the last position of a window of the latest ``c`` states
+    (a sliding window, re-normalized each step, as the context positions are trained), with the
+    action of that last step — the way ``lr`` and ``fnn`` roll out. ``m`` forward passes of
+    length ``c`` instead of one of ``c + m``.
+    """
+    b, c, dx = x_ctx.shape
+    m = u_future.shape[1]
+    xs = torch.cat([x_ctx.float(), x_ctx.new_zeros(b, m, dx).float()], dim=1)
+    us = torch.cat([u_ctx, u_future], dim=1).float()
+    dtype = next(model.parameters()).dtype
+    for i in range(m):
+        win = build_features(xs[:, i : i + c], us[:, i : i + c], c, model.cfg)
+        out = (net or model)(win.feats.to(dtype)).float()
+        nxt = out[:, c - 1, 0] * win.std + win.mean
+        xs[:, c + i] = nxt[:, :dx]
+    return xs[:, c:]

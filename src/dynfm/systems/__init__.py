@@ -29,7 +29,7 @@ def register_simulator(kind: str) -> Callable:
 
 def _load_builtin() -> None:
     # Imported for their registration side effect; kept lazy so `import dynfm` stays light.
-    from dynfm.systems import rkhs  # noqa: F401
+    from dynfm.systems import mech, rkhs  # noqa: F401
 
     try:
         from dynfm.systems import cartpole  # noqa: F401

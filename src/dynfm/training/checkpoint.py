@@ -29,6 +29,8 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from dynfm.models.transformer import OPTIONAL_KEYS, TransformerConfig
+
 FORMAT = "dynfm-checkpoint"
 FORMAT_VERSION = 1
 MODEL_FILE = "model.safetensors"
@@ -210,6 +212,12 @@ def check_state_matches(model_state: dict[str, torch.Tensor], loaded: dict[str, 
         raise CheckpointError(f"{where}: weights do not fit the model: " + "; ".join(parts))
 
 
+def _optional_defaults() -> dict[str, Any]:
+    """Defaults of the transformer options an old ``config.json`` may lack."""
+    base = TransformerConfig().to_dict()
+    return {k: base[k] for k in OPTIONAL_KEYS}
+
+
 def load_model_state(
     folder: Path | str,
     model: torch.nn.Module,
@@ -226,8 +234,12 @@ def load_model_state(
     cfg = read_config(folder)
     if cfg.get("arch") != arch:
         raise CheckpointError(f"{folder}: checkpoint is for architecture {cfg.get('arch')!r}, expected {arch!r}")
-    if expected_config is not None and cfg.get("model_config") != expected_config:
-        diffs = diff_configs(expected_config, cfg.get("model_config") or {})
+    saved_config = cfg.get("model_config") or {}
+    if arch == "dyn-transformer" and expected_config is not None:
+        # A config from before the later options takes their defaults (the first recipe).
+        saved_config = {**_optional_defaults(), **saved_config}
+    if expected_config is not None and saved_config != expected_config:
+        diffs = diff_configs(expected_config, saved_config)
         raise CheckpointError(f"{folder}/{CONFIG_FILE}: model config does not match: " + "; ".join(diffs))
     own = model.state_dict()
     declared = {k: tuple(v) for k, v in (cfg.get("tensors") or {}).items()}

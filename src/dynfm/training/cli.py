@@ -61,7 +61,16 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--val-every", type=int)
     p.add_argument("--ckpt-every", type=int)
     p.add_argument("--log-every", type=int)
-    p.add_argument("--max-seconds", type=float, help="wall-clock budget; stops cleanly with a checkpoint")
+    p.add_argument("--max-seconds", type=float, help="wall-clock guard; stops cleanly with a checkpoint")
+    p.add_argument("--warmup-frac", type=float, help="warm-up as a fraction of the planned steps")
+    p.add_argument("--huber-delta", type=float, help="Huber threshold (in the loss units); 0 = plain MSE")
+    p.add_argument("--loss-units", choices=["context", "data"], help="errors in context-normalized or data units")
+    p.add_argument("--loss-positions", choices=["all", "horizon"], help="every position's targets or the horizon's")
+    p.add_argument(
+        "--val-metric", choices=["context", "mse"], help="validation: normalized horizon MSE or the benchmark's MSE"
+    )
+    p.add_argument("--ctx-min", type=int, help="shortest context drawn per training window")
+    p.add_argument("--ctx-max", type=int, help="longest context drawn per training window")
     p.add_argument("--precision", choices=["auto", "bf16", "fp32"])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
@@ -86,6 +95,8 @@ def register(subparsers: Any) -> None:
     pre.add_argument("--augment-scale", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--augment-shift", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--no-augment", action="store_true")
+    pre.add_argument("--augment-flip", action="store_true", help="random sign per state dimension and action")
+    pre.add_argument("--augment-permute", action="store_true", help="random order of each row's state dimensions")
     pre.add_argument(
         "--init-from",
         default=None,
@@ -149,10 +160,22 @@ def _train_config(args: argparse.Namespace, defaults: dict[str, Any]) -> Any:
         "max_seconds",
         "precision",
         "seed",
+        "warmup_frac",
+        "loss_units",
+        "loss_positions",
+        "val_metric",
+        "ctx_min",
+        "ctx_max",
     ):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
+    if getattr(args, "huber_delta", None) is not None:
+        kw["huber_delta"] = args.huber_delta if args.huber_delta > 0 else None
+    if getattr(args, "augment_flip", False):
+        kw["augment_flip"] = True
+    if getattr(args, "augment_permute", False):
+        kw["augment_permute"] = True
     if getattr(args, "no_augment", False):
         kw["augment_scale"] = kw["augment_shift"] = None
     for name in ("augment_scale", "augment_shift"):
@@ -246,12 +269,16 @@ def run_pretrain(args: argparse.Namespace) -> int:
         from dynfm.models.foundation import load_pretrained
 
         init, meta = load_pretrained(args.init_from)
-        if init.cfg.to_dict() != model.cfg.to_dict():
-            raise ValueError(
-                f"--init-from {args.init_from}: its model config is not the {args.model} preset; "
-                f"pass --model to match it"
-            )
-        model.load_state_dict(init.state_dict())
+        if init.cfg.to_dict() == model.cfg.to_dict():
+            model.load_state_dict(init.state_dict())
+        else:
+            try:  # the same network without the later options: grow it (new inputs start at zero)
+                model.load_grown(init.state_dict(), init.cfg)
+            except ValueError as exc:
+                raise ValueError(
+                    f"--init-from {args.init_from}: its model config is not the {args.model} preset ({exc}); "
+                    f"pass --model to match it"
+                ) from exc
         prior = meta.get("info", {})
         lineage = {
             "init_from": str(args.init_from),

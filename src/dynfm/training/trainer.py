@@ -49,6 +49,9 @@ from dynfm.training import checkpoint as ckpt
 _FAULT_KILL_AT = int(os.environ["DYNFM_FAULT_KILL_AT_STEP"]) if os.environ.get("DYNFM_FAULT_KILL_AT_STEP") else None
 
 RESUMABLE_CHANGES = {"steps", "epochs", "max_seconds", "log_every", "ckpt_every", "keep_checkpoints"}
+LOSS_UNITS = ("context", "data")
+LOSS_POSITIONS = ("all", "horizon")
+VAL_METRICS = ("context", "mse")
 
 
 @dataclass
@@ -85,11 +88,41 @@ class TrainConfig:
     log_every: int = 10
     precision: str = "auto"  # "auto" (bf16 autocast where supported), "bf16" or "fp32"
     seed: int = 0
-    max_seconds: float | None = None  # wall-clock budget; stops cleanly and checkpoints
+    max_seconds: float | None = None  # wall-clock guard; stops cleanly and checkpoints, and says so
+    # The second recipe (docs/recipe.md). Defaults are the first recipe's behaviour.
+    warmup_frac: float | None = None  # if set: warm-up = this fraction of the planned steps
+    # "context": errors in context-normalized units (first recipe); "data": in the units of the data
+    # the trainer is given (the fine-tuning predictors standardize by the training pool, so this is
+    # the benchmark's nmse), so a nearly flat context no longer makes its horizon huge.
+    loss_units: str = "context"
+    # "all": every position's next states (first recipe); "horizon": only targets at t >= the
+    # window's context length, the states the benchmark scores.
+    loss_positions: str = "all"
+    augment_flip: bool = False  # pretraining: random sign per state dimension and per action
+    augment_permute: bool = False  # pretraining: random order of each row's state dimensions
+    # "context": horizon MSE in context-normalized units (first recipe); "mse": the benchmark's MSE
+    # (squared error summed over dimensions, in data units times `val_scale` given to train()).
+    val_metric: str = "context"
 
     def __post_init__(self) -> None:
         if self.precision not in ("auto", "bf16", "fp32"):
             raise ValueError(f"TrainConfig.precision must be auto, bf16 or fp32, got {self.precision!r}")
+        for name, allowed in (
+            ("loss_units", LOSS_UNITS),
+            ("loss_positions", LOSS_POSITIONS),
+            ("val_metric", VAL_METRICS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"TrainConfig.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        if self.warmup_frac is not None and not 0.0 <= float(self.warmup_frac) < 1.0:
+            raise ValueError(f"TrainConfig.warmup_frac must be in [0, 1), got {self.warmup_frac}")
+        if self.max_seconds is not None and not float(self.max_seconds) > 0:
+            raise ValueError(
+                "TrainConfig.max_seconds must be > 0 (a budget in which no optimizer step fits), "
+                f"got {self.max_seconds}"
+            )
+        if self.epochs is not None and not float(self.epochs) > 0:
+            raise ValueError(f"TrainConfig.epochs must be > 0 (a budget of no optimizer step), got {self.epochs}")
         for name in ("steps", "batch_size", "seq_len", "ctx_min", "ctx_max", "val_every", "ckpt_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
@@ -128,6 +161,10 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     out_dir: str | None = None
     cpu_seconds: float = 0.0  # process CPU time over all threads (core-seconds), summed over resumes
+    steps_planned: int = 0  # the schedule's length; steps < steps_planned only if stopped_by says why
+    warmup_steps: int = 0
+    peak_lr: float = 0.0
+    stopped_by: str = "schedule"  # "schedule" (all planned steps), "patience" or "max_seconds"
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -175,12 +212,20 @@ def attention_backend(device_type: str, bf16: bool) -> contextlib.AbstractContex
     return contextlib.nullcontext()
 
 
+def warmup_of(cfg: TrainConfig, total: int) -> int:
+    """Warm-up steps: ``warmup_frac`` of the planned steps if set, else ``warmup_steps``."""
+    if cfg.warmup_frac is not None:
+        return max(1, math.ceil(cfg.warmup_frac * total)) if cfg.warmup_frac > 0 else 0
+    return cfg.warmup_steps
+
+
 def lr_at(step: int, cfg: TrainConfig, total: int) -> float:
     """Linear warm-up to ``lr``, then cosine decay to ``lr * min_lr_ratio`` at ``total`` steps."""
-    if step < cfg.warmup_steps:
-        return cfg.lr * (step + 1) / cfg.warmup_steps
-    span = max(1, total - cfg.warmup_steps)
-    progress = min(1.0, (step - cfg.warmup_steps) / span)
+    warm = warmup_of(cfg, total)
+    if step < warm:
+        return cfg.lr * (step + 1) / warm
+    span = max(1, total - warm)
+    progress = min(1.0, (step - warm) / span)
     lo = cfg.lr * cfg.min_lr_ratio
     return lo + 0.5 * (cfg.lr - lo) * (1.0 + math.cos(math.pi * progress))
 
@@ -235,6 +280,12 @@ def sample_batch(data: _Data, step: int, cfg: TrainConfig, rank: int = 0, world:
     if cfg.augment_shift is not None:
         x = x + rng.uniform(*cfg.augment_shift, size=(b, 1, dx)).astype(np.float32)
     dims = data.dims[idx]
+    if cfg.augment_permute:  # a random order of each row's true dimensions; padding stays last
+        keys = rng.random((b, dx)) + (np.arange(dx)[None, :] >= dims[:, None])
+        x = np.take_along_axis(x, np.argsort(keys, axis=1)[:, None, :], axis=2)
+    if cfg.augment_flip:  # x -> -x per dimension (and u -> -u per channel) is again a dynamical system
+        x = x * rng.choice(np.array([-1.0, 1.0], np.float32), size=(b, 1, dx))
+        u = u * rng.choice(np.array([-1.0, 1.0], np.float32), size=(b, 1, u.shape[-1]))
     x = x * (np.arange(dx)[None, None, :] < dims[:, None, None])  # keep padded dims exactly zero
     noise = None
     if cfg.state_noise > 0:
@@ -253,28 +304,41 @@ def sample_batch(data: _Data, step: int, cfg: TrainConfig, rank: int = 0, world:
 
 
 def patch_loss(
-    out: torch.Tensor, target: torch.Tensor, dim_valid: torch.Tensor, huber_delta: float | None = None
+    out: torch.Tensor,
+    target: torch.Tensor,
+    dim_valid: torch.Tensor,
+    huber_delta: float | None = None,
+    *,
+    scale: torch.Tensor | None = None,
+    first_target: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Sum of squared (or Huber) errors of every position's next ``patch`` states, and the count.
 
     ``out [B, T, P, D]``: position ``t``, patch ``p`` predicts ``target[t + 1 + p]``. The Huber
     form is ``e²`` for ``|e| <= delta`` and ``2·delta·|e| - delta²`` beyond (MSE-scaled).
+    ``scale [B, D]`` multiplies each error first (the context std: errors in data units);
+    ``first_target [B]`` counts only targets at steps ``>= first_target`` (the horizon).
     """
     t = out.shape[1]
     sse = out.new_zeros(())
     count = out.new_zeros(())
-    w = dim_valid[:, None, :]
     for p in range(out.shape[2]):
         if t - 1 - p <= 0:
             continue
         diff = out[:, : t - 1 - p, p] - target[:, 1 + p :]
+        if scale is not None:
+            diff = diff * scale[:, None, :]
+        w = dim_valid[:, None, :].expand_as(diff)
+        if first_target is not None:
+            steps = torch.arange(1 + p, t, device=out.device)
+            w = w * (steps[None, :] >= first_target[:, None]).to(w.dtype)[..., None]
         if huber_delta is None:
             err = diff**2 * w
         else:
             a = diff.abs()
             err = torch.where(a <= huber_delta, diff**2, 2 * huber_delta * a - huber_delta**2) * w
         sse = sse + err.sum()
-        count = count + w.sum() * (t - 1 - p)
+        count = count + w.sum()
     return sse, count
 
 
@@ -295,15 +359,34 @@ def training_loss(
     dev = win.feats.device.type
     with torch.autocast(dev, dtype=torch.bfloat16, enabled=autocast), attention_backend(dev, autocast):
         out = model(win.feats)
-    sse, count = patch_loss(out.float(), win.x_norm, win.dim_valid, cfg.huber_delta)
+    sse, count = patch_loss(
+        out.float(),
+        win.x_norm,
+        win.dim_valid,
+        cfg.huber_delta,
+        scale=win.std if cfg.loss_units == "data" else None,
+        first_target=batch["ctx"] if cfg.loss_positions == "horizon" else None,
+    )
     return sse / count.clamp_min(1.0)
 
 
 @torch.no_grad()
 def validation_loss(
-    model: DynTransformer, data: _Data, cfg: TrainConfig, rank: int, world: int, autocast: bool
+    model: DynTransformer,
+    data: _Data,
+    cfg: TrainConfig,
+    rank: int,
+    world: int,
+    autocast: bool,
+    val_scale: np.ndarray | None = None,
 ) -> float:
-    """Horizon MSE (context-normalized units) at the fixed context ``val_context``, all ranks."""
+    """Horizon error at the fixed context ``val_context``, over all ranks.
+
+    ``val_metric="context"``: MSE per dimension in context-normalized units (the first recipe).
+    ``val_metric="mse"``: the benchmark's MSE — squared error summed over the state dimensions and
+    averaged over steps and windows, in data units times ``val_scale [D]`` (the fine-tuning
+    predictors pass the pool std, so the figure is in the dataset's own units).
+    """
     t = min(cfg.seq_len, data.length)
     c = cfg.val_context or t // 2
     c = max(1, min(c, t - 1))
@@ -323,8 +406,18 @@ def validation_loss(
             out = model(win.feats)
         pred = horizon_from_output(out.float(), c, t - c)
         w = win.dim_valid[:, None, :]
-        sse += (((pred - win.x_norm[:, c:t]) ** 2) * w).sum()
-        count += w.sum() * (t - c)
+        diff = pred - win.x_norm[:, c:t]
+        if cfg.val_metric == "mse":
+            diff = diff * win.std[:, None, :]
+            if val_scale is not None:
+                sc = torch.ones(diff.shape[-1])
+                sc[: len(val_scale)] = torch.as_tensor(val_scale, dtype=torch.float32)
+                diff = diff * sc
+            sse += ((diff**2) * w).sum()
+            count += float(len(chunk) * (t - c))
+        else:
+            sse += ((diff**2) * w).sum()
+            count += w.sum() * (t - c)
     model.train(was_training)
     if world > 1:
         buf = torch.stack([sse, count])
@@ -383,12 +476,18 @@ def train(
     info: dict[str, Any] | None = None,
     log: Callable[[str], None] | None = print,
     on_step: Callable[[int], None] | None = None,
+    val_scale: np.ndarray | None = None,
 ) -> TrainResult:
     """Train ``model`` in place. With ``out_dir``: checkpoints, curves, final model folder.
 
     ``resume`` continues from ``out_dir/checkpoints/latest`` when there is one (refusing a
     checkpoint whose model or training config differs). ``on_step(step)`` is called after each
-    finished step (and its checkpoint); tests use it to simulate a kill.
+    finished step (and its checkpoint); tests use it to simulate a kill. ``val_scale`` is the
+    per-dimension factor of ``val_metric="mse"``.
+
+    Any stop — the schedule's end, early stopping or the ``max_seconds`` guard — is preceded by a
+    validation, so ``restore_best`` never discards the steps after the last scheduled one; the
+    result says which stop it was (``stopped_by``).
     """
     rank, world = dist_info()
     if cfg.batch_size % world:
@@ -414,6 +513,7 @@ def train(
         "history": [],
         "loss_sum": 0.0,
         "loss_n": 0,
+        "stopped_by": "schedule",
     }
     best_state: dict[str, torch.Tensor] | None = None
     out = Path(out_dir) if out_dir is not None else None
@@ -506,8 +606,13 @@ def train(
             state["history"].append(row)
             state["loss_sum"], state["loss_n"] = 0.0, 0
             say(f"step {state['step']}/{n_total} loss {mean:.5f} lr {lr:.2e} {row['tokens_per_s']:.0f} tok/s")
-        if vdata is not None and (state["step"] % cfg.val_every == 0 or done):
-            val = validation_loss(model, vdata, cfg, rank, world, bf16)
+        over_time = cfg.max_seconds is not None and elapsed >= cfg.max_seconds
+        if world > 1 and cfg.max_seconds is not None:  # all ranks must agree to stop together
+            flag = torch.tensor([1.0 if over_time else 0.0])
+            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+            over_time = bool(flag[0] > 0)
+        if vdata is not None and (state["step"] % cfg.val_every == 0 or done or over_time):
+            val = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale)
             state["history"].append({"step": state["step"], "val_loss": val, "elapsed_s": round(elapsed, 3)})
             if state["best_val"] is None or val < state["best_val"]:
                 state["best_val"], state["best_step"], state["bad_evals"] = val, state["step"], 0
@@ -520,12 +625,11 @@ def train(
             if cfg.patience is not None and state["bad_evals"] >= cfg.patience:
                 state["stopped_early"] = True
                 say(f"early stop at step {state['step']}: no improvement in {cfg.patience} evaluations")
-        over_time = cfg.max_seconds is not None and elapsed >= cfg.max_seconds
-        if world > 1 and cfg.max_seconds is not None:  # all ranks must agree to stop together
-            flag = torch.tensor([1.0 if over_time else 0.0])
-            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-            over_time = bool(flag[0] > 0)
         stop = done or state["stopped_early"] or over_time
+        if stop and not done:
+            state["stopped_by"] = "patience" if state["stopped_early"] else "max_seconds"
+            if over_time and not state["stopped_early"]:
+                say(f"stopped by max_seconds={cfg.max_seconds} at step {state['step']} of {n_total}")
         if state["step"] % cfg.ckpt_every == 0 or stop:
             save(state["step"])
         if on_step is not None:
@@ -551,6 +655,11 @@ def train(
         history=list(state["history"]),
         out_dir=str(out) if out is not None else None,
         cpu_seconds=cpu,
+        steps_planned=n_total,
+        warmup_steps=warmup_of(cfg, n_total),
+        # the schedule rises to its peak at the end of warm-up, then decays
+        peak_lr=lr_at(max(0, min(int(state["step"]) - 1, warmup_of(cfg, n_total))), cfg, n_total),
+        stopped_by=str(state.get("stopped_by", "schedule")),
     )
     if out is not None and rank == 0:
         meta = {

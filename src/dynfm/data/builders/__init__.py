@@ -96,6 +96,7 @@ _BUILDERS: dict[str, type] = {}
 # builder name -> module that registers it (imported on first use)
 _MODULES = {
     "rkhs": "dynfm.data.builders.rkhs",
+    "rkhs-mech": "dynfm.data.builders.rkhs_mech",
     "cartpole-sim": "dynfm.data.builders.cartpole_sim",
     "furuta-qube": "dynfm.data.builders.furuta_qube",
     "cartpole-hw": "dynfm.data.builders.cartpole_hw",
