@@ -26,14 +26,16 @@ demo: $(STAMP)
 	$(PY) -m dynfm.demo
 
 test: $(STAMP) chromium
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests perf
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest -q -p no:cacheprovider
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests perf
+	$(VENV)/bin/lint-imports --no-cache
 
 bench: $(STAMP)
-	$(PY) benchmarks/bench_data.py
+	$(PY) perf/bench_data.py
 
 # The published leaderboard: every built-in model on benchmark/quick.yaml and
 # benchmark/ip02-fewshot.yaml, and the fine-tuning budget study benchmark/ft-budget.yaml for the
@@ -41,6 +43,7 @@ bench: $(STAMP)
 # block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix); every run
 # is appended as it finishes, so an interrupted `make publish` resumes where it stopped. Run
 # nothing else meanwhile: the trained models' budgets are wall-clock seconds.
+# PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test checks it).
 PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fnn st fm-ft fm-ft-control
 BUDGET_MODELS ?= fm-ft st fnn lr fm-pre persistence
 PUBLISH_WORKERS ?= 2

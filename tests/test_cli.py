@@ -1,4 +1,4 @@
-"""Every command of DESIGN.md's command line exists and answers --help."""
+"""Every command of the command line of docs/design.md exists and answers --help."""
 
 from __future__ import annotations
 

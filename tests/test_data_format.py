@@ -17,9 +17,10 @@ import dynfm
 from dynfm.data import cache, parquet
 from dynfm.data.build import build_dataset, fraction_subsets
 from dynfm.data.hdf5 import export_hdf5, read_hdf5
-from dynfm.data.manifest import Manifest, sha256_file
+from dynfm.data.manifest import Manifest
 from dynfm.data.registry import resolve
 from dynfm.data.trajectory import DataError, TrajectorySet
+from dynfm.fileio import sha256_file
 
 SPEC = "rkhs-pretrain"
 
@@ -226,8 +227,8 @@ def test_truncated_hdf5_export_is_refused(small: Manifest, tmp_path: Path) -> No
 
 
 def test_no_nan_or_inf_is_ever_written() -> None:
-    from dynfm.data.build import check_shard
     from dynfm.data.builders import ShardData, ShardSpec
+    from dynfm.data.shards import check_shard
 
     cfg = {"schema": {"L": 3, "d_x": 2, "d_u": 1}}
     x = np.zeros((2, 3, 2), np.float32)

@@ -371,3 +371,11 @@ def test_small_preset_rebuilds_its_published_manifest(tmp_path: Path, monkeypatc
     ts = load_dataset("rkhs-mech", split="test", preset="small")
     assert ts.x.shape == (500, 64, 4) and ts.u.shape == (500, 64, 2)
     assert np.stack(ts.extra["x_clean"]).shape == (500, 256) and set(ts.extra["d_u"].tolist()) == {0, 1, 2}
+
+
+def test_vector_field_plot_refuses_the_second_order_corpus_by_name(tmp_path) -> None:
+    from dynfm.plots.vector_field import plot_vector_fields
+
+    with pytest.raises(ValueError, match="first-order RKHS corpora .* builder is 'rkhs-mech'"):
+        plot_vector_fields("rkhs-mech@v1", tmp_path / "vf.png")
+    assert not (tmp_path / "vf.png").exists()

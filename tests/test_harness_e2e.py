@@ -11,7 +11,7 @@ import yaml
 
 from dynfm.cli import main
 from dynfm.harness.protocol import load_protocol
-from dynfm.harness.runner import Cell, DataCache
+from dynfm.harness.run_data import Cell, DataCache
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -120,8 +120,8 @@ def test_records_carry_the_checkpoint_and_validate_refuses_a_mix(
     """fm-pre's records name the weights they used; two checkpoints in one protocol are refused."""
     import torch
 
-    from dynfm.models.transformer import DynTransformer, TransformerConfig
-    from dynfm.training import checkpoint as ckpt
+    from dynfm.networks import model_folder as ckpt
+    from dynfm.networks.transformer import DynTransformer, TransformerConfig
 
     tiny = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
     torch.manual_seed(0)

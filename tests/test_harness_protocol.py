@@ -33,7 +33,7 @@ def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> No
     minutes per fit instead of one step in smoke, uncapped wall time in quick."""
     import inspect
 
-    from dynfm.models.registry import builtin_class, names
+    from dynfm.models.catalog import builtin_class, names
 
     p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
     trained = [
@@ -43,9 +43,18 @@ def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> No
         or "max_seconds" in inspect.signature(builtin_class(n).__init__).parameters
     ]
     assert {"fnn", "st", "fm-ft", "fm-ft-control"} <= set(trained)
-    missing = [n for n in trained if n not in p.budgets]
+    # A published protocol never changes its bytes, so a model added after it has no entry there;
+    # such a model must then train to a budget in optimizer steps (the second recipe), never to
+    # epochs or the clock, so that its fits stay bounded and machine-independent.
+    published_with = {"fnn", "st", "fm-ft", "fm-ft-control"}
+    missing = [n for n in published_with if n not in p.budgets]
     assert not missing, f"benchmark/{name}.yaml has no budget for {missing}"
-    assert all("max_seconds" in p.budgets[n] for n in trained)
+    assert all("max_seconds" in p.budgets[n] for n in published_with)
+    for n in sorted(set(trained) - set(p.budgets)):
+        defaults = builtin_class(n).train_defaults
+        assert defaults.get("epochs", 1.0) is None and int(defaults["steps"]) <= 1000, (
+            f"{n} has no budget in benchmark/{name}.yaml and does not train to a step budget"
+        )
 
 
 def test_paper_protocol_is_the_papers() -> None:

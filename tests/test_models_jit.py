@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.foundation import SmallTransformer
+from dynfm.models.small_transformer import SmallTransformer
 
 
 def test_jit_predictions_equal_eager_and_follow_refits() -> None:

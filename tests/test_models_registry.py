@@ -12,8 +12,8 @@ import torch
 
 from dynfm import models
 from dynfm.models.base import Predictor
-from dynfm.models.transformer import DynTransformer, TransformerConfig
-from dynfm.training import checkpoint as ckpt
+from dynfm.networks import model_folder as ckpt
+from dynfm.networks.transformer import DynTransformer, TransformerConfig
 from dynfm.training.synthetic import damped_oscillators
 
 REPO = Path(__file__).resolve().parents[1]
@@ -155,5 +155,6 @@ def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypa
     assert (folder / "README.md").is_file(), f"baselines/{name} needs a model card"
     monkeypatch.setenv("DYNFM_FM_PRE", str(tiny_ckpt))
     monkeypatch.setenv("DYNFM_FM_PRE_CONTROL", str(tiny_ckpt))
+    monkeypatch.setenv("DYNFM_FM_PRE_MECH", str(tiny_ckpt))
     model = models.from_config(folder / "config.yaml")
     assert model.name == name

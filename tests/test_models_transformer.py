@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from dynfm.models.foundation import FMPretrained, TransformerPredictor
-from dynfm.models.transformer import (
+from dynfm.models.foundation import FMPretrained
+from dynfm.models.transformer_predictor import TransformerPredictor
+from dynfm.networks.transformer import (
     PRESETS,
     DynTransformer,
     TransformerConfig,
@@ -16,8 +17,9 @@ from dynfm.models.transformer import (
     horizon_from_output,
     preset,
 )
+from dynfm.training.config import TrainConfig
+from dynfm.training.step import TrainingData, patch_loss, sample_batch
 from dynfm.training.synthetic import damped_oscillators
-from dynfm.training.trainer import TrainConfig, _Data, patch_loss, sample_batch
 
 TINY = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
 
@@ -99,7 +101,7 @@ def test_output_patch_two_aligned_with_next_two_states() -> None:
 
 
 def test_masking_rate_and_mask_reaches_the_input() -> None:
-    data = _Data(damped_oscillators(32, 64, d_x=2, seed=0), 8, 2, "t")
+    data = TrainingData(damped_oscillators(32, 64, d_x=2, seed=0), 8, 2, "t")
     cfg = TrainConfig(batch_size=256, mask_rate=0.1, seed=3)
     masks = torch.cat([sample_batch(data, s, cfg)["mask"] for s in range(8)])
     rate = masks.float().mean().item()

@@ -15,8 +15,9 @@ import pytest
 from dynfm.data import parquet
 from dynfm.data.build import build_dataset
 from dynfm.data.builders import BuildContext, get_builder
-from dynfm.data.manifest import Manifest, sha256_file
+from dynfm.data.manifest import Manifest
 from dynfm.data.registry import card_header, list_datasets, resolve
+from dynfm.fileio import sha256_file
 
 REPO = Path(__file__).resolve().parents[1]
 IDS = sorted(p.name for p in (REPO / "datasets").iterdir() if (p / "config.yaml").exists())

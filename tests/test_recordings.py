@@ -52,7 +52,8 @@ def upstream_path(cfg: dict, rel: str, ctx: BuildContext) -> Path:
 @pytest.mark.parametrize("name", RECORDED)
 def test_upstream_list_is_complete_and_verified(name: str, mirror_dir: Path) -> None:
     """Every upstream entry exists in the mirror with its sha256, and every mirror run is listed."""
-    from dynfm.data.download import sha256_file, url_to_relpath
+    from dynfm.data.download import url_to_relpath
+    from dynfm.fileio import sha256_file
 
     cfg = load_cfg(name)
     entries = cfg["upstream"]

@@ -17,8 +17,9 @@ from dynfm.data.builders.recordings import (
     process_table,
     read_run,
 )
-from dynfm.data.download import ChecksumError, sha256_file
+from dynfm.data.download import ChecksumError
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import sha256_file
 
 L = 16
 

@@ -8,8 +8,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from dynfm.models.transformer import DynTransformer, TransformerConfig
-from dynfm.training import checkpoint as ckpt
+from dynfm.fileio import sha256_file
+from dynfm.networks import model_folder as ckpt
+from dynfm.networks.transformer import DynTransformer, TransformerConfig
+from dynfm.training import checkpoint as train_ckpt
 
 TINY = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
 
@@ -28,7 +30,7 @@ def test_save_load_is_bit_identical(tmp_path: Path) -> None:
     torch.manual_seed(0)
     model = DynTransformer(TINY)
     opt = _trained_opt(model)
-    path = ckpt.save_checkpoint(
+    path = train_ckpt.save_checkpoint(
         tmp_path,
         7,
         model_state=model.state_dict(),
@@ -36,11 +38,11 @@ def test_save_load_is_bit_identical(tmp_path: Path) -> None:
         optimizer=opt,
         train_state={"note": "x"},
     )
-    assert path.name == "step-0000007" and ckpt.latest_checkpoint(tmp_path) == path
+    assert path.name == "step-0000007" and train_ckpt.latest_checkpoint(tmp_path) == path
     torch.manual_seed(1)
     other = DynTransformer(TINY)
     other_opt = torch.optim.AdamW(other.parameters(), lr=1e-3)
-    meta = ckpt.load_checkpoint(path, other, other_opt, expected_config=TINY.to_dict())
+    meta = train_ckpt.load_checkpoint(path, other, other_opt, expected_config=TINY.to_dict())
     assert meta["step"] == 7 and meta["train_state"] == {"note": "x"}
     for (k, a), (_, b) in zip(model.state_dict().items(), other.state_dict().items(), strict=True):
         assert torch.equal(a, b), k
@@ -59,7 +61,7 @@ def test_checkpoints_are_atomic_and_pruned(tmp_path: Path) -> None:
     model = DynTransformer(TINY)
     opt = torch.optim.AdamW(model.parameters())
     for step in (1, 2, 3):
-        ckpt.save_checkpoint(
+        train_ckpt.save_checkpoint(
             tmp_path,
             step,
             model_state=model.state_dict(),
@@ -114,7 +116,7 @@ def test_refuses_a_truncated_weights_file(tmp_path: Path) -> None:
         ckpt.load_model_state(tmp_path, DynTransformer(TINY))
     # a truncated file whose config was rewritten to match still fails in safetensors' parser
     cfg = json.loads((tmp_path / "config.json").read_text())
-    cfg["weights"].update(bytes=f.stat().st_size, sha256=ckpt.sha256_file(f))
+    cfg["weights"].update(bytes=f.stat().st_size, sha256=sha256_file(f))
     (tmp_path / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(ckpt.CheckpointError, match="not a readable safetensors file"):
         ckpt.load_model_state(tmp_path, DynTransformer(TINY))

@@ -11,27 +11,21 @@ import pytest
 import torch
 
 from dynfm.models.fnn import FNN, FNNPaper
-from dynfm.models.foundation import FMFinetuned, SmallTransformer
+from dynfm.models.foundation import FMFinetuned
 from dynfm.models.linear import LinearRegressionPaper
-from dynfm.models.transformer import (
+from dynfm.models.small_transformer import SmallTransformer
+from dynfm.networks import model_folder as ckpt
+from dynfm.networks.transformer import (
     DynTransformer,
     TransformerConfig,
     build_features,
     forecast,
     forecast_autoregressive,
 )
-from dynfm.training import checkpoint as ckpt
+from dynfm.training.config import TrainConfig, lr_at, warmup_of
+from dynfm.training.step import TrainingData, patch_loss, sample_batch, training_loss
 from dynfm.training.synthetic import damped_oscillators
-from dynfm.training.trainer import (
-    TrainConfig,
-    _Data,
-    lr_at,
-    patch_loss,
-    sample_batch,
-    train,
-    training_loss,
-    warmup_of,
-)
+from dynfm.training.trainer import train
 
 TINY = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
 TINY_R2 = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32, residual=True, level_scale=True)
@@ -181,7 +175,7 @@ def test_data_units_loss_scales_with_the_data_and_context_units_do_not(data) -> 
         batch_size=8, seq_len=32, ctx_min=16, ctx_max=16, precision="fp32", mask_rate=0.0, huber_delta=None
     )
     cfg_d = TrainConfig(**{**cfg_c.to_dict(), "loss_units": "data"})
-    batch = sample_batch(_Data(tr, 8, 2, "t"), 0, cfg_c)
+    batch = sample_batch(TrainingData(tr, 8, 2, "t"), 0, cfg_c)
     big = {**batch, "x": batch["x"] * 10.0}
     with torch.no_grad():
         lc, lc10 = (float(training_loss(model, b, cfg_c, False)) for b in (batch, big))

@@ -12,10 +12,13 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from dynfm.models.transformer import DynTransformer, TransformerConfig
-from dynfm.training import checkpoint as ckpt
+from dynfm.networks import model_folder as ckpt
+from dynfm.networks.transformer import DynTransformer, TransformerConfig
+from dynfm.training import checkpoint as train_ckpt
+from dynfm.training.config import TrainConfig, lr_at
+from dynfm.training.step import TrainingData, sample_batch
 from dynfm.training.synthetic import damped_oscillators
-from dynfm.training.trainer import TrainConfig, _Data, lr_at, sample_batch, train
+from dynfm.training.trainer import train
 
 TINY = TransformerConfig(d_model=16, n_layers=2, n_heads=2, d_ff=32)
 
@@ -65,7 +68,7 @@ def test_resume_after_kill_continues_from_the_same_step_exactly(tmp_path: Path, 
     interrupted = _model()
     with pytest.raises(Killed):
         train(interrupted, tr, va, _cfg(restore_best=False), out_dir=tmp_path / "b", log=None, on_step=kill_at_3)
-    assert ckpt.latest_checkpoint(tmp_path / "b" / "checkpoints").name == "step-0000002"
+    assert train_ckpt.latest_checkpoint(tmp_path / "b" / "checkpoints").name == "step-0000002"
     resumed = _model(seed=99)  # different init: everything must come from the checkpoint
     logs: list[str] = []
     res = train(resumed, tr, va, _cfg(restore_best=False), out_dir=tmp_path / "b", log=logs.append)
@@ -102,7 +105,7 @@ def test_schedule_warmup_then_cosine() -> None:
 
 def test_batches_are_a_function_of_the_step_and_augmentation_is_affine(data) -> None:
     tr, _ = data
-    d = _Data(tr, 8, 2, "t")
+    d = TrainingData(tr, 8, 2, "t")
     plain = TrainConfig(batch_size=16, seq_len=32, seed=4)
     aug = TrainConfig(batch_size=16, seq_len=32, seed=4, augment_scale=(2.0, 2.0), augment_shift=(1.0, 1.0))
     a, b = sample_batch(d, 5, plain), sample_batch(d, 5, plain)
@@ -327,10 +330,10 @@ def test_cli_run_killed_with_sigkill_resumes_bit_identically(tmp_path: Path) -> 
 
 def test_bf16_autocast_training_step_matches_fp32(data) -> None:
     tr, _ = data
-    d = _Data(tr, 8, 2, "t")
+    d = TrainingData(tr, 8, 2, "t")
     cfg = _cfg()
     batch = sample_batch(d, 0, cfg)
-    from dynfm.training.trainer import training_loss
+    from dynfm.training.step import training_loss
 
     model = _model()
     lf = training_loss(model, batch, cfg, autocast=False).detach()
@@ -342,7 +345,7 @@ def test_bf16_autocast_training_step_matches_fp32(data) -> None:
 
 def test_cli_pretrain_init_from_continues_the_weights_and_records_the_lineage(tmp_path: Path, capsys) -> None:
     from dynfm.cli import main
-    from dynfm.models.foundation import load_pretrained
+    from dynfm.networks.model_folder import load_pretrained
 
     base = ["train", "pretrain", "--synthetic", "32", "--model", "st-200k", "--batch-size", "4", "--precision", "fp32"]
     assert main([*base, "--out", str(tmp_path / "a"), "--steps", "2", "--val-every", "2"]) == 0

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from dynfm.version import __version__
+
 __all__ = ["TrajectorySet", "load_dataset", "__version__"]
 
 if TYPE_CHECKING:
@@ -17,12 +18,14 @@ if TYPE_CHECKING:
 
 def load_dataset(*args: Any, **kwargs: Any):
     """See `dynfm.data.api.load_dataset`."""
+    # lazy, so that `import dynfm` (and every submodule's import of the package) stays light
     from dynfm.data.api import load_dataset as _load
 
     return _load(*args, **kwargs)
 
 
 def __getattr__(name: str) -> Any:
+    """``dynfm.models``, ``dynfm.TrajectorySet``…, imported on first use (pyarrow, torch are heavy)."""
     if name in ("models", "data", "systems", "harness", "leaderboard", "training"):
         import importlib
 

@@ -13,13 +13,14 @@ import argparse
 import importlib
 import sys
 
-from dynfm import __version__
+from dynfm.version import __version__
 
 # (group, help, modules that register commands into the group); the subcommands are appended
 GROUPS: list[tuple[str, str, list[str]]] = [
     ("datasets", "the dataset registry, the cache and your own recordings", ["dynfm.data.cli"]),
     ("train", "pretrain and fine-tune the foundation transformer", ["dynfm.training.cli"]),
     ("bench", "benchmark protocols on a model", ["dynfm.harness.cli"]),
+    ("control", "the closed-loop track: MPC and LQR on the cart-pole", ["dynfm.control.cli"]),
     ("leaderboard", "validate submissions and build the leaderboard", ["dynfm.leaderboard.cli"]),
     (
         "plot",

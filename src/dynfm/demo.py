@@ -79,7 +79,8 @@ def step_leaderboard(out: Path | None = None) -> list[str]:
     readme = out / "README.md"
     shutil.copyfile(REPO / "README.md", readme)
     rc = cli(["leaderboard", "build", "--results-dir", str(REPO / "leaderboard" / "results"),
-              "--out", str(board), "--readme", str(readme), "--strict"])
+              "--out", str(board), "--readme", str(readme), "--strict",
+              "--links-as", str(REPO / "leaderboard")])
     if rc != 0:
         raise SystemExit(
             f"demo: the committed results in {_rel(REPO / 'leaderboard' / 'results')}/ do not validate (reasons "

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from dynfm.fileio import atomic_write_text
+
 
 def replace_block(path: str | Path, begin: str, end: str, block: str) -> bool:
     """Replace the text between the marker lines of ``path`` (atomically); True if the file changed."""
@@ -21,7 +23,5 @@ def replace_block(path: str | Path, begin: str, end: str, block: str) -> bool:
     new = f"{head}{begin}\n{block.rstrip()}\n{end}{tail}"
     if new == text:
         return False
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(new, encoding="utf-8")
-    tmp.replace(path)
+    atomic_write_text(path, new)
     return True

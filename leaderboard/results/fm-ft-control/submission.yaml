@@ -4,6 +4,6 @@ pretraining_data:
 - rkhs-pretrain
 - rkhs-control
 trained_on_eval_data: false
-n_params: null
+n_params: 3350560
 code: dynfm built-in `fm-ft-control`
 notes: ''

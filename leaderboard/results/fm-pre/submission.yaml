@@ -3,6 +3,6 @@ kind: zero-shot
 pretraining_data:
 - rkhs-pretrain
 trained_on_eval_data: false
-n_params: null
+n_params: 3350560
 code: dynfm built-in `fm-pre`
 notes: ''

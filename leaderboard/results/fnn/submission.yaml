@@ -2,6 +2,6 @@ name: fnn
 kind: from-scratch
 pretraining_data: null
 trained_on_eval_data: false
-n_params: null
+n_params: 31076
 code: dynfm built-in `fnn`
 notes: ''

@@ -2,6 +2,6 @@ name: lr
 kind: from-scratch
 pretraining_data: null
 trained_on_eval_data: false
-n_params: null
+n_params: 644
 code: dynfm built-in `lr`
 notes: ''

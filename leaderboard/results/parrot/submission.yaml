@@ -2,6 +2,6 @@ name: parrot
 kind: reference
 pretraining_data: null
 trained_on_eval_data: false
-n_params: null
+n_params: 0
 code: dynfm built-in `parrot`
 notes: ''

@@ -2,6 +2,6 @@ name: st
 kind: from-scratch
 pretraining_data: null
 trained_on_eval_data: false
-n_params: null
+n_params: 197408
 code: dynfm built-in `st`
 notes: ''

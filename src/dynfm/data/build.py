@@ -43,12 +43,15 @@ from typing import Any
 
 import numpy as np
 
-from dynfm import __version__
 from dynfm.data import cache, parquet
-from dynfm.data.builders import BuildContext, ShardData, ShardSpec, get_builder
-from dynfm.data.manifest import MANIFEST, Manifest, compact_ids, fraction_key, sha256_file
+from dynfm.data.builders import BuildContext, ShardSpec, get_builder
+from dynfm.data.manifest import MANIFEST, Manifest, compact_ids, fraction_key
+from dynfm.data.ray_engine import run_on_ray
 from dynfm.data.registry import DatasetDef, resolve
+from dynfm.data.shards import part_ok, run_shard
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import atomic_write_text, sha256_file
+from dynfm.version import __version__
 
 PARTS = ".parts"
 BUILD_KEY = "build.key"
@@ -158,9 +161,7 @@ def _read_key(folder: Path) -> dict[str, Any] | None:
 
 
 def _write_key(folder: Path, key: dict[str, Any]) -> None:
-    from dynfm.data.manifest import write_text_atomic
-
-    write_text_atomic(folder / BUILD_KEY, json.dumps(key, sort_keys=True, indent=1) + "\n")
+    atomic_write_text(folder / BUILD_KEY, json.dumps(key, sort_keys=True, indent=1) + "\n")
 
 
 def stale_reason(old: dict[str, Any] | None, new: dict[str, Any]) -> str:
@@ -214,54 +215,6 @@ def validate_common(cfg: dict[str, Any], where: str) -> None:
         raise DataError(f"{where}: protocol.repeats must be a non-negative integer, got {reps!r}")
 
 
-def check_shard(data: ShardData, cfg: dict[str, Any], spec: ShardSpec) -> None:
-    """No NaN or inf trajectory is ever written; shapes follow the schema."""
-    s = cfg["schema"]
-    L, d_x, d_u = s["L"], s["d_x"], s["d_u"]
-    n = len(data)
-    if data.x.shape != (n, L, d_x) or data.u.shape != (n, L, d_u):
-        raise DataError(
-            f"shard {spec.key}: builder returned x {data.x.shape}, u {data.u.shape}; "
-            f"the schema wants [n, {L}, {d_x}] and [n, {L}, {d_u}]"
-        )
-    if not (np.all(np.isfinite(data.x)) and np.all(np.isfinite(data.u))):
-        raise DataError(f"shard {spec.key}: builder returned NaN or inf values; refusing to write them")
-    if len(data.params) != n or np.asarray(data.dt).shape != (n,):
-        raise DataError(f"shard {spec.key}: params/dt must have one entry per row ({n})")
-
-
-def run_shard(builder_name: str, cfg: dict[str, Any], spec: ShardSpec, ctx: BuildContext, part: Path) -> dict[str, int]:
-    """Build one shard and write its part file; returns the shard's counters."""
-    builder = get_builder(builder_name)
-    data = builder.build_shard(cfg, spec, ctx)
-    check_shard(data, cfg, spec)
-    table = parquet.build_table(
-        np.arange(len(data), dtype=np.int64),
-        data.x,
-        data.u,
-        data.dt,
-        data.params,
-        data.columns,
-        meta={"counts": data.counts, "split": spec.split, "shard": spec.key},
-    )
-    parquet.write_table(part, table)
-    return dict(data.counts)
-
-
-def _part_ok(path: Path) -> bool:
-    if not path.exists():
-        return False
-    try:
-        parquet.read_meta(path)
-        import pyarrow.parquet as pq
-
-        pq.ParquetFile(path).metadata  # noqa: B018 - reads the footer
-        return True
-    except Exception:  # noqa: BLE001 - any unreadable part is rebuilt
-        path.unlink(missing_ok=True)
-        return False
-
-
 def _progress(total: int, desc: str, enabled: bool):
     from tqdm.auto import tqdm
 
@@ -281,8 +234,6 @@ def _run_all(
     bar = _progress(len(todo), f"build {cfg['id']}", show)
     try:
         if engine == "ray":
-            from dynfm.data.distributed import run_on_ray
-
             for _ in run_on_ray(todo, builder, cfg, ctx, parts):
                 bar.update(1)
         elif workers > 1 and len(todo) > 1:
@@ -492,7 +443,7 @@ def build_dataset(
         shutil.rmtree(parts)
         parts.mkdir(parents=True)
     fp_file.write_text(fp)
-    todo = [s for s in plan if not _part_ok(parts / f"{s.key}.parquet")]
+    todo = [s for s in plan if not part_ok(parts / f"{s.key}.parquet")]
     _run_all(todo, cfg["builder"], cfg, ctx, parts, workers, engine, progress)
     manifest = finalize(d, cfg, plan, out, ctx)
     _write_key(out, key)

@@ -9,8 +9,8 @@
 2. The cache ``<cache_dir>/raw/<host>/<path>``, re-verified on every use.
 3. A download to ``<dest>.part``; an interrupted transfer resumes with an HTTP ``Range``
    request (or restarts when the server ignores it), the result is verified and only then
-   renamed into place (``os.replace``, atomic on one filesystem). A download with the wrong
-   hash is deleted and reported with both hashes.
+   renamed into place (`dynfm.fileio.replace_synced`: fsync, ``os.replace``, atomic on one
+   filesystem). A download with the wrong hash is deleted and reported with both hashes.
 
 Offline with no usable mirror the error says how to set one. Only the standard library is
 used (``urllib``), so fetching needs no extra dependency.
@@ -19,7 +19,6 @@ used (``urllib``), so fetching needs no extra dependency.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import http.client
 import os
 import time
@@ -30,6 +29,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import replace_synced, sha256_file
 
 CHUNK = 1 << 16
 MIRROR_ENV = "DYNFM_MIRROR"
@@ -40,17 +40,8 @@ class ChecksumError(DataError):
     """A file's sha256 differs from the one its dataset definition names."""
 
 
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file, read in chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def url_to_relpath(url: str) -> Path:
-    """``https://host/a%20b/c`` -> ``host/a b/c``: the mirror and cache layout of DESIGN.md."""
+    """``https://host/a%20b/c`` -> ``host/a b/c``: the mirror and cache layout (docs/design.md, "Where data lives")."""
     parts = urllib.parse.urlsplit(url)
     if not parts.netloc or not parts.path or parts.path.endswith("/"):
         raise DataError(f"download: {url!r} is not a URL of a file")
@@ -142,7 +133,7 @@ def fetch(
         if actual != expected:
             part.unlink(missing_ok=True)
             raise _mismatch(f"download of {source}", url, expected, actual)
-        os.replace(part, dest)
+        replace_synced(part, dest)
     return dest
 
 

@@ -8,7 +8,6 @@ own provenance. Written to a temp name and renamed, like every other file of dyn
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import h5py
@@ -17,6 +16,7 @@ import numpy as np
 from dynfm.data.api import read_split
 from dynfm.data.manifest import Manifest
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import atomic_path
 
 
 def export_hdf5(manifest: Manifest, out: Path, splits: list[str] | None = None, chunk_rows: int = 256) -> Path:
@@ -27,10 +27,8 @@ def export_hdf5(manifest: Manifest, out: Path, splits: list[str] | None = None, 
     u = np.concatenate([p["u"] for p in parts])
     names = [s for s, p in zip(splits, parts, strict=True) for _ in range(len(p["traj_id"]))]
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     str_t = h5py.string_dtype("utf-8")
-    try:
+    with atomic_path(out) as tmp:
         with h5py.File(tmp, "w") as h5:
             rows = max(1, min(chunk_rows, x.shape[0]))
             kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
@@ -45,10 +43,6 @@ def export_hdf5(manifest: Manifest, out: Path, splits: list[str] | None = None, 
             h5.attrs["manifest"] = json.dumps(manifest.data, sort_keys=True)
             h5.attrs["manifest_sha256"] = manifest.sha256
             h5.attrs["dataset"] = manifest.spec
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return out
 
 

@@ -37,8 +37,8 @@ from typing import Any
 import yaml
 
 from dynfm.data.builders.recordings import Processing
-from dynfm.data.download import sha256_file
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import atomic_path, atomic_write_text, sha256_file
 
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
 ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]*$")
@@ -247,7 +247,6 @@ def run_import(args: argparse.Namespace) -> int:
     cmap = column_map(args)
     check_columns(folder, runs, cmap)
     cfg = make_config(args, folder, runs, cmap)
-    from dynfm.data.manifest import write_text_atomic
     from dynfm.data.registry import definitions_roots, user_root
 
     root = Path(args.into).expanduser() if args.into else user_root()
@@ -256,12 +255,12 @@ def run_import(args: argparse.Namespace) -> int:
     version, changed = _version_for(target, cfg)
     out = {"id": cfg["id"], "version": version, **{k: v for k, v in cfg.items() if k != "id"}}
     if changed:
-        write_text_atomic(
+        atomic_write_text(
             target / "config.yaml",
             "# Written by `dynfm datasets import`; re-run the import to change it (a change is a new version).\n"
             + yaml.safe_dump(out, sort_keys=False),
         )
-        write_text_atomic(target / "README.md", card_text(cfg, len(runs)))
+        atomic_write_text(target / "README.md", card_text(cfg, len(runs)))
         print(f"wrote {target / 'config.yaml'} ({args.id}@{version}, {len(runs)} runs)")
     else:
         print(f"{args.id}@{version} unchanged ({len(runs)} runs, same checksums and options)")
@@ -303,9 +302,8 @@ def _build(root: Path, spec: str, publish: Path, args: argparse.Namespace) -> in
             os.environ[ENV_DEFINITIONS] = old
     publish.mkdir(parents=True, exist_ok=True)
     if not (publish / "manifest.json").exists():  # temp + rename: never half a published manifest
-        tmp = publish / f".manifest.json.{os.getpid()}.tmp"
-        shutil.copyfile(m.path, tmp)
-        os.replace(tmp, publish / "manifest.json")
+        with atomic_path(publish / "manifest.json") as tmp:
+            shutil.copyfile(m.path, tmp)
     summary = copy.deepcopy(m.data.get("summary", {}))
     rows = ", ".join(f"{k} {v}" for k, v in summary.get("rows", {}).items())
     counts = ", ".join(f"{k} {v}" for k, v in sorted(summary.get("counts", {}).items()) if v)

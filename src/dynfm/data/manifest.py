@@ -10,25 +10,16 @@ timestamps, no host names).
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import atomic_write_text, sha256_bytes, sha256_file
 
 MANIFEST = "manifest.json"
 REQUIRED = ("dataset_id", "version", "dynfm_version", "generator", "schema", "files", "splits", "stats")
-
-
-def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def dumps(obj: Any, indent: int = 0) -> str:
@@ -43,16 +34,6 @@ def dumps(obj: Any, indent: int = 0) -> str:
         items = [f"{pad}{dumps(v, indent + 1)}" for v in obj]
         return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
     return json.dumps(obj, separators=(",", ":"), allow_nan=False)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def safe_relative(folder: Path, rel: str, where: str) -> Path:
@@ -91,16 +72,16 @@ class Manifest:
         missing = [k for k in REQUIRED if k not in data]
         if missing:
             raise DataError(f"{path}: manifest lacks field(s) {missing}")
-        m = cls(data=data, path=path, sha256=hashlib.sha256(raw).hexdigest())
+        m = cls(data=data, path=path, sha256=sha256_bytes(raw))
         for i, f in enumerate(data["files"]):
             safe_relative(path.parent, f.get("path", ""), f"{path}: files[{i}].path")
         return m
 
     def save(self, path: Path) -> None:
         text = dumps(self.data) + "\n"
-        write_text_atomic(Path(path), text)
+        atomic_write_text(Path(path), text)
         self.path = Path(path)
-        self.sha256 = hashlib.sha256(text.encode()).hexdigest()
+        self.sha256 = sha256_bytes(text.encode())
 
     # -------------------------------------------------------------- accessors
     @property

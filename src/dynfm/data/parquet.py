@@ -1,4 +1,4 @@
-"""The canonical Parquet layout of a trajectory file (DESIGN.md, "Trajectory data").
+"""The canonical Parquet layout of a trajectory file (docs/design.md, "Trajectory data").
 
 One row per trajectory. ``x`` and ``u`` are *flat* fixed-size lists of float32 (``L·d_x`` and
 ``L·d_u`` values, row-major over time), which Arrow stores as one contiguous float buffer: a
@@ -10,7 +10,6 @@ byte_stream_split; the shapes go in the schema metadata so a reader can check th
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dynfm.data.trajectory import DataError
+from dynfm.fileio import atomic_path
 
 SCHEMA_KEY = b"dynfm"
 FLOAT_LIST_COLUMNS = ("f_support", "f_alpha")
@@ -73,10 +73,7 @@ def build_table(
 
 
 def write_table(path: Path, table: pa.Table, row_group_size: int = 8192) -> None:
-    """Write atomically: a temp file in the same folder, fsynced, then renamed into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    """Write atomically (`dynfm.fileio.atomic_path`: a temp file beside it, fsynced, renamed into place)."""
     float_cols = []  # byte_stream_split takes Parquet leaf paths: "x.list.element" for a list column
     for f in table.schema:
         if pa.types.is_floating(f.type):
@@ -85,7 +82,7 @@ def write_table(path: Path, table: pa.Table, row_group_size: int = 8192) -> None
             f.type.value_type
         ):
             float_cols.append(f"{f.name}.list.element")
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(
             table,
             tmp,
@@ -96,12 +93,6 @@ def write_table(path: Path, table: pa.Table, row_group_size: int = 8192) -> None
             row_group_size=row_group_size,
             write_statistics=["traj_id"],
         )
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def read_meta(path: Path) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""The benchmark harness: protocols, the runner, metrics and submissions (DESIGN.md "Results")."""
+"""The benchmark harness: protocols, the runner, metrics and submissions (docs/design.md, "Results")."""
 
 from dynfm.harness.metrics import score
 from dynfm.harness.model_spec import resolve_model

@@ -5,7 +5,7 @@
 built-in name, ``path/to/model.py:ClassName``, ``package.module:ClassName`` or an entry point of
 group ``dynfm.models``; ``--protocol`` is a profile name of ``benchmark/`` or the path of a
 protocol file (docs/protocols.md). The help lists the built-in models and protocols from the one
-list of each (`dynfm.models.registry.BUILTINS`, the ``benchmark/`` folder), so it cannot drift.
+list of each (`dynfm.models.catalog`, the ``benchmark/`` folder), so it cannot drift.
 """
 
 from __future__ import annotations
@@ -15,15 +15,19 @@ import sys
 import textwrap
 
 from dynfm.harness import plan as plan_doc
+from dynfm.harness.plan import plan, render
+from dynfm.harness.protocol import builtin_protocols, check_datasets, load_protocol
+from dynfm.harness.runner import run_benchmark
 from dynfm.harness.submission import KINDS
+from dynfm.models import catalog
+from dynfm.models.catalog import BUILTINS
+
+CATALOG = "{catalog of built-in models and protocols}"
 
 
 def _catalog() -> str:
     """The built-in models (with their kinds) and protocols, for ``--help``: from the one list of each."""
-    from dynfm.harness.model_spec import BUILTIN_KINDS, BUILTINS
-    from dynfm.harness.protocol import builtin_protocols
-
-    models = ", ".join(f"{m} ({BUILTIN_KINDS.get(m, 'from-scratch')})" for m in BUILTINS)
+    models = ", ".join(f"{e.name} ({e.kind})" for e in catalog.entries())
     protos = ", ".join(builtin_protocols()) or "none found (no checkout)"
     return "\n\n".join(
         textwrap.fill(t, 96)
@@ -32,6 +36,16 @@ def _catalog() -> str:
             f"protocols (benchmark/): {protos}; or the path of a protocol file of your own (docs/protocols.md).",
         )
     )
+
+
+class _CatalogHelp(argparse.RawDescriptionHelpFormatter):
+    """Fills in `_catalog` when help is printed: the kinds come from the model classes, whose
+    modules import torch, which ``dynfm`` must not pay for each time it builds its parser."""
+
+    def add_text(self, text: str | None) -> None:
+        if text and CATALOG in text:
+            text = text.replace(CATALOG, _catalog())
+        super().add_text(text)
 
 
 def _parse_bool(v: str) -> bool:
@@ -44,10 +58,6 @@ def _parse_bool(v: str) -> bool:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dynfm.harness.model_spec import BUILTINS
-    from dynfm.harness.protocol import load_protocol
-    from dynfm.harness.runner import run_benchmark
-
     protocol = load_protocol(args.protocol)
     overrides = {}
     if args.pretraining_data:
@@ -92,10 +102,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from dynfm.harness.model_spec import BUILTINS
-    from dynfm.harness.plan import plan, render
-    from dynfm.harness.protocol import check_datasets, load_protocol
-
     protocol = load_protocol(args.protocol)
     check_datasets(protocol)  # an unknown dataset or a mismatched transfer pair names the file and field
     models = list(BUILTINS) if args.model == ["all"] else args.model
@@ -108,15 +114,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``plan`` to ``dynfm bench``."""
-    from dynfm.harness.model_spec import BUILTINS
-    from dynfm.harness.protocol import builtin_protocols
 
     protos = " | ".join(builtin_protocols())
     pl = subparsers.add_parser(
         "plan",
         help="count a protocol's runs and training steps per model and time them on a device",
-        description=(plan_doc.__doc__ or "") + "\n" + _catalog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(plan_doc.__doc__ or "") + "\n" + CATALOG,
+        formatter_class=_CatalogHelp,
     )
     pl.add_argument("--protocol", default="paper", help=f"{protos} | path/to/protocol.yaml (default paper)")
     pl.add_argument(
@@ -129,8 +133,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "run",
         help="run a benchmark protocol on a model (resumes an interrupted run)",
-        description=(__doc__ or "") + "\n" + _catalog(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(__doc__ or "") + "\n" + CATALOG,
+        formatter_class=_CatalogHelp,
     )
     p.add_argument(
         "--model",

@@ -1,4 +1,4 @@
-"""Scores of one run, exactly as DESIGN.md "Results" and the paper define them.
+"""Scores of one run, exactly as docs/design.md, "Results", and the paper define them.
 
 ``mse`` is the paper's metric: for each test window the mean over the ``m`` horizon steps of the
 squared Euclidean state error ``||x̂_t − x_t||²`` (a sum over state dimensions, not a mean),

@@ -22,46 +22,10 @@ from typing import Any
 
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.submission import KIND_MEANING, KINDS, RUNS_AT_ZERO
-from dynfm.models import registry
+from dynfm.models import catalog, registry
 from dynfm.models.registry import ModelSpecError
 
-__all__ = [
-    "BUILTINS",
-    "BUILTIN_KINDS",
-    "BUILTIN_PRETRAINING",
-    "ModelSpec",
-    "ModelSpecError",
-    "filter_kwargs",
-    "resolve_model",
-]
-
-BUILTINS = tuple(registry.BUILTINS)
-# Default submission kind of the built-in models; user models say it themselves (attribute
-# ``kind``) or on the command line (``--kind``).
-BUILTIN_KINDS = {
-    "lr": "from-scratch",
-    "fnn": "from-scratch",
-    "lr-paper": "from-scratch",
-    "fnn-paper": "from-scratch",
-    "st": "from-scratch",
-    "fm-pre": "zero-shot",
-    "fm-ft": "fine-tuned",
-    "fm-pre-control": "zero-shot",
-    "fm-ft-control": "fine-tuned",
-    "fm-pre-mech": "zero-shot",
-    "fm-ft-mech": "fine-tuned",
-    "persistence": "reference",
-    "parrot": "reference",
-    "oracle": "reference",
-}
-BUILTIN_PRETRAINING = {
-    "fm-pre": ["rkhs-pretrain"],
-    "fm-ft": ["rkhs-pretrain"],
-    "fm-pre-control": ["rkhs-pretrain", "rkhs-control"],
-    "fm-ft-control": ["rkhs-pretrain", "rkhs-control"],
-    "fm-pre-mech": ["rkhs-pretrain", "rkhs-mech"],
-    "fm-ft-mech": ["rkhs-pretrain", "rkhs-mech"],
-}
+__all__ = ["ModelSpec", "ModelSpecError", "filter_kwargs", "resolve_model"]
 
 
 @dataclass
@@ -84,7 +48,7 @@ class ModelSpec:
         """The class whose constructor takes the options (the built-in class for a built-in name)."""
         if self.builtin:
             try:
-                return registry.builtin_class(self.spec)
+                return catalog.builtin_class(self.spec)
             except (ImportError, KeyError, AttributeError):
                 return None
         return self.factory
@@ -145,17 +109,14 @@ def resolve_model(spec: str) -> ModelSpec:
     """
     resolved = registry.resolve_factory(spec)  # raises ModelSpecError
     if resolved.builtin:
-        cls: Any = None
-        try:  # import the model's module (torch, ...) here, once: forked runs then share it
-            cls = registry.builtin_class(resolved.spec)
-        except (ImportError, AttributeError, KeyError):
-            pass
-        zs = getattr(cls, "zero_shot", None)
-        pre = getattr(cls, "pretraining_data", None) or BUILTIN_PRETRAINING.get(resolved.spec)
+        # imports the model's module (torch, ...) here, once: forked runs then share it
+        entry = catalog.entry(resolved.spec)
+        zs = getattr(entry.cls, "zero_shot", None)
+        pre = entry.pretraining_data
         return ModelSpec(
             spec=resolved.spec,
             name=resolved.name,
-            kind=BUILTIN_KINDS[resolved.spec],
+            kind=entry.kind,
             factory=resolved.factory,
             builtin=True,
             zero_shot_attr=zs if isinstance(zs, bool) else None,

@@ -3,9 +3,10 @@
 For each built-in model the plan counts the runs of the protocol's matrix and, for the models
 that train by gradient steps, the optimizer steps of every fit — from the published manifests'
 training-subset sizes and the model's own defaults merged with the protocol's budget, the same
-rule the trainer applies (``steps = min(steps, ceil(epochs · N / batch))``; early stopping can
-only end a fit sooner, so these are upper bounds). It then times a few real training steps of
-each network on the chosen device and multiplies. Nothing is extrapolated from another
+rule the model's fit applies, which the model's class states (`planned_fit_steps`; the trainer's
+``steps = min(steps, ceil(epochs · N / batch))`` for the transformers); early stopping can only
+end a fit sooner, so these are upper bounds. It then times a few real training steps of
+each network on the chosen device (`training_step` of the class) and multiplies. Nothing is extrapolated from another
 protocol's results: the estimate is steps × measured seconds per step, stated as such.
 
 Time-capped budgets (``max_seconds``) bound a fit by the clock instead; the plan uses the
@@ -15,16 +16,14 @@ smaller of the two.
 from __future__ import annotations
 
 import functools
-import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
+from dynfm.data import registry
+from dynfm.data.manifest import Manifest
 from dynfm.harness.protocol import DatasetEntry, Protocol
-
-# The built-in models that train by optimizer steps, and how to make one training step of each.
-TRANSFORMERS = {"st": "st-200k", "fm-ft": "fm-3.4m", "fm-ft-control": "fm-3.4m", "fm-ft-mech": "fm-3.4m-r2"}
-FNN = "fnn"
+from dynfm.harness.submission import RUNS_AT_ZERO
+from dynfm.models import catalog
 
 
 @dataclass
@@ -45,9 +44,6 @@ class ModelPlan:
 
 @functools.cache
 def _published(spec: str) -> Any:
-    from dynfm.data import registry
-    from dynfm.data.manifest import Manifest
-
     return Manifest.load(registry.resolve(spec).published_manifest)
 
 
@@ -63,93 +59,35 @@ def pool_size(d: DatasetEntry, fraction: float, repeat: int) -> int:
     return _pool(src.id, src.train_split, float(fraction), int(repeat))
 
 
-def _defaults(model: str) -> dict[str, Any]:
-    from dynfm.models.registry import builtin_class
+def trajectory_length(d: DatasetEntry) -> int | None:
+    """Steps per trajectory of the dataset a cell trains on (the manifest's ``schema.L``)."""
+    length = (_published(d.train_source.id).data.get("schema") or {}).get("L")
+    return int(length) if length else None
 
-    return dict(getattr(builtin_class(model), "train_defaults", {}) or {})
 
-
-def fit_steps(model: str, n_train: int, budget: dict[str, Any]) -> int:
-    """Optimizer steps of one fit (upper bound)."""
-    if model == FNN:
-        import inspect
-
-        from dynfm.models.fnn import FNN as FNNClass
-
-        sig = {k: v.default for k, v in inspect.signature(FNNClass.__init__).parameters.items() if k != "self"}
-        kw = {**sig, **budget}
-        per_epoch = kw["steps_per_epoch"] or math.ceil(n_train * 32 / kw["batch_size"])
-        planned = int(kw["max_epochs"]) * int(per_epoch)
-        return planned if kw.get("max_steps") is None else min(planned, int(kw["max_steps"]))
-    from dynfm.training.trainer import TrainConfig, total_steps
-
-    kw = {**_defaults(model), **{k: v for k, v in budget.items() if k != "max_seconds"}}
-    fields = set(TrainConfig.__dataclass_fields__)
-    return total_steps(TrainConfig(**{k: v for k, v in kw.items() if k in fields}), n_train)
+def fit_steps(model: str, n_train: int, budget: dict[str, Any], *, traj_len: int | None = None) -> int:
+    """Optimizer steps of one fit (upper bound), as the model's class plans them; 0 if it runs none."""
+    return catalog.entry(model).planned_fit_steps(n_train, budget, traj_len=traj_len) or 0
 
 
 def seconds_per_step(model: str, device: str, steps: int = 4) -> float:
-    """Median wall time of one real training step (batch 64 × 64 steps for the transformers)."""
-    import torch
+    """Median wall time of one real training step of the model's own network (its class builds the step)."""
+    from dynfm.training.step import seconds_per_step as time_step  # torch: only when timing is asked for
 
-    from dynfm.models.transformer import DynTransformer, preset
-    from dynfm.training.synthetic import damped_oscillators
-    from dynfm.training.trainer import TrainConfig, sample_batch, training_loss, use_bf16
-
-    dev = torch.device(device)
-    if model == FNN:
-        from dynfm.models.fnn import FNN as FNNClass
-
-        fnn = FNNClass()  # the built-in's own default network, on cart-pole shapes (d_x 4, d_u 1)
-        d_in = fnn.window * (4 + 1)
-        net = fnn.build_net(d_in, 4).to(dev)
-        opt = torch.optim.Adam(net.parameters(), lr=fnn.lr)
-        z, y = torch.randn(fnn.batch_size, d_in, device=dev), torch.randn(fnn.batch_size, 4, device=dev)
-
-        def step() -> None:
-            loss = torch.nn.functional.mse_loss(net(z), y)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-    else:
-        from dynfm.training.trainer import _Data
-
-        net = DynTransformer(preset(TRANSFORMERS[model])).to(dev)
-        cfg = TrainConfig(batch_size=64)
-        data = _Data(damped_oscillators(128, 64, d_x=4, driven=True, seed=0), 8, 2, "plan")
-        opt = torch.optim.AdamW(net.parameters(), lr=1e-4)
-        bf16 = use_bf16(cfg.precision, dev)
-
-        def step() -> None:
-            batch = {k: v.to(dev) for k, v in sample_batch(data, 0, cfg).items()}
-            loss = training_loss(net, batch, cfg, bf16)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-    step()  # warm-up (allocations, kernel selection)
-    times = []
-    for _ in range(steps):
-        if dev.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        step()
-        if dev.type == "cuda":
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t0)
-    return sorted(times)[len(times) // 2]
+    step = catalog.builtin_class(model).training_step(device)
+    if step is None:
+        raise ValueError(f"{model}: trains by no optimizer steps; nothing to time")
+    return time_step(step, device, steps)
 
 
 def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_steps: bool = True) -> list[ModelPlan]:
     """One `ModelPlan` per model of the protocol's matrix."""
-    from dynfm.harness.model_spec import BUILTIN_KINDS
-
     out = []
     for model in models:
-        zero_shot = BUILTIN_KINDS.get(model) in ("zero-shot", "training-free", "reference")
-        cells = protocol.cells(zero_shot)
+        entry = catalog.entry(model)
+        cells = protocol.cells(entry.kind in RUNS_AT_ZERO)
         budget = protocol.budget(model)
-        trains = model in TRANSFORMERS or model == FNN
+        trains = entry.trains_by_steps
         steps, fits, capped = 0, 0, 0.0
         sps = seconds_per_step(model, device) if (trains and time_steps) else None
         for d, f, r in cells:
@@ -158,7 +96,7 @@ def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_ste
             fits += 1
             if not trains:
                 continue
-            n = fit_steps(model, pool_size(d, f, r), budget)
+            n = fit_steps(model, pool_size(d, f, r), budget, traj_len=trajectory_length(d))
             cap = budget.get("max_seconds")
             if cap is not None and sps is not None and n * sps > float(cap):
                 capped += float(cap)  # the clock ends this fit first

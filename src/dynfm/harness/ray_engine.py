@@ -7,8 +7,10 @@ keeps at most one task per CPU in flight, so that a task's deadline counts from 
 enforces ``fit_s + predict_s`` per task: a task that exceeds it is force-cancelled (its worker is
 killed) and recorded as ``failed``, and the matrix goes on. Only the driver writes results.
 
-It is its own module because Ray is an optional dependency (``dynfm[distributed]``) and a
-separate way to execute the runs that `dynfm.harness.runner.run_benchmark` dispatches to.
+It is its own module because Ray is an optional dependency (``dynfm[distributed]``, imported only
+when this engine runs) and a separate way to execute the runs that
+`dynfm.harness.runner.run_benchmark` dispatches to; a task runs its cell and builds its record
+with `dynfm.harness.run_cell`, exactly as the local engine does.
 """
 
 from __future__ import annotations
@@ -17,19 +19,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from dynfm.harness.model_spec import ModelSpec, ModelSpecError, resolve_model
+from dynfm.harness.model_spec import ModelSpec
 from dynfm.harness.protocol import DatasetEntry, Protocol
-from dynfm.harness.runner import (
-    Cell,
-    DataCache,
-    _finish_job,
-    _Job,
-    _load,
-    _short_tb,
-    fit_predict,
-    make_record,
-    manifest_sha256,
-)
+from dynfm.harness.run_cell import make_record, record_of, run_inline, short_traceback
+from dynfm.harness.run_data import Cell, DataCache, default_loader, manifest_sha256
 
 _RAY_CACHES: dict[Any, DataCache] = {}
 
@@ -46,25 +39,10 @@ def _ray_task(
     """A Ray task: load its data on the worker (cached per worker process), run inline, score."""
     key = None if loader is None else getattr(loader, "__qualname__", repr(loader))
     if key not in _RAY_CACHES:
-        _RAY_CACHES[key] = DataCache(loader or _load)
+        _RAY_CACHES[key] = DataCache(loader or default_loader)
     data = _RAY_CACHES[key].run_data(protocol, cell, zero_shot=zero_shot)
-    events: list[tuple] = []
-    try:
-        spec = resolve_model(model_spec_str)
-    except ModelSpecError as exc:
-        events.append(("error", "init", str(exc)))
-    else:
-        fit_predict(spec, budget, data, cell.seed, protocol.batch_size, lambda *m: events.append(m), threads=1)
-    fit_s = n_params = fit_info = None
-    final: tuple | None = None
-    for ev in events:
-        if ev[0] == "fit_done":
-            fit_s, n_params = ev[1], ev[2]
-            fit_info = ev[3] if len(ev) > 3 else None
-        else:
-            final = ev
-    job = _Job(cell, data, None, None, 0.0, fit_s=fit_s, n_params=n_params, fit_info=fit_info)
-    return _finish_job(job, final, name=name, protocol=protocol, why="the run produced no result")
+    outcome = run_inline(model_spec_str, budget, data, cell.seed, protocol.batch_size, threads=1)
+    return record_of(outcome, name=name, protocol=protocol, cell=cell, data=data, why="the run produced no result")
 
 
 def run_ray(
@@ -83,7 +61,7 @@ def run_ray(
 ) -> None:
     """Ray tasks, at most one per CPU in flight so that a task's deadline counts from its start."""
     try:
-        import ray
+        import ray  # optional dependency (the [distributed] extra), imported only for this engine
     except ImportError as exc:
         raise RuntimeError("--engine ray needs Ray: pip install 'dynfm[distributed]'") from exc
     if not ray.is_initialized():
@@ -93,7 +71,7 @@ def run_ray(
             ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
     slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
-    custom_loader = None if cache.loader is _load else cache.loader  # tests and custom sources only
+    custom_loader = None if cache.loader is default_loader else cache.loader  # tests and custom sources only
     limit = protocol.fit_timeout_s + protocol.predict_timeout_s
     queue = list(cells)
 
@@ -122,7 +100,7 @@ def run_ray(
             try:
                 rec = ray.get(ref)
             except Exception as exc:  # noqa: BLE001 - a dead worker fails this run only
-                rec = failed(cell, f"ray task failed: {_short_tb(exc)}")
+                rec = failed(cell, f"ray task failed: {short_traceback(exc)}")
             on_record(rec)
         now = time.monotonic()
         for ref, (cell, t0) in list(inflight.items()):

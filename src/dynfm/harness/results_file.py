@@ -25,25 +25,14 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from dynfm.fileio import atomic_path, fsync_dir
+
 RESULTS_FILE = "results.jsonl"
 LOCK_FILE = ".lock"
 
 
 class RunnerLocked(RuntimeError):
     """Another runner holds the results folder."""
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 class ResultsFile:
@@ -110,18 +99,13 @@ class ResultsFile:
         finally:
             os.close(fd)
         if new:
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
 
     def rewrite(self, records: Iterable[dict[str, Any]]) -> None:
         """Replace the file atomically (temp + rename): used to drop failed runs for a retry."""
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
+        with atomic_path(self.path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
             for r in records:
                 fh.write(json.dumps(r, allow_nan=False, separators=(",", ":")) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(self.path)
-        _fsync_dir(self.path.parent)
 
 
 def run_key(rec: dict[str, Any]) -> tuple:

@@ -31,6 +31,8 @@ from typing import Any
 
 import yaml
 
+from dynfm.fileio import atomic_write_text
+
 KINDS = ("zero-shot", "fine-tuned", "from-scratch", "reference", "training-free")
 KIND_MEANING = {
     "zero-shot": "pretrained elsewhere, not trained on the protocol's data (needs pretraining_data)",
@@ -76,10 +78,7 @@ class Submission:
 
     def save(self, path: str | Path) -> None:
         """Write atomically (temp file + rename) so a kill never leaves half a submission.yaml."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False), encoding="utf-8")
-        tmp.replace(path)
+        atomic_write_text(path, yaml.safe_dump(self.to_dict(), sort_keys=False))
 
 
 def _err(where: str, fld: str, msg: str) -> SubmissionError:

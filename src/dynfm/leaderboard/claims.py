@@ -1,4 +1,4 @@
-"""The claims table: each finding of the paper (PAPER.md, "Findings to reproduce") against the results.
+"""The claims table: each finding of the paper (docs/paper.md, "What the paper specifies") against the results.
 
 Each claim is turned into a test on the aggregated entries (`tables.Entry`) of one protocol and
 gets a verdict — ``holds``, ``fails`` or ``not measured`` (the models or datasets it needs have

@@ -4,15 +4,23 @@
 reason, in its output and on the board) each refused protocol cell — one submission's runs of
 one protocol — or whole folder, and renders from the rest; it writes nothing, and exits 1, when
 nothing is left to rank (an empty board never replaces the published one) or, with ``--strict``,
-when anything was refused. It renders: ``leaderboard/README.md``,
-``leaderboard/leaderboard.csv``, ``leaderboard/index.html`` and ``leaderboard/plots/``. Everything
-it writes is derived from the results files; rerunning it on the same results gives the same
-tables.
+when anything was refused. It renders ``README.md``, ``leaderboard.csv``, ``index.html`` and
+``plots/`` into the output folder. Everything it writes is derived from the results files;
+rerunning it on the same results gives the same tables.
+
+Where: by default the committed ``leaderboard/results`` into ``leaderboard/``; a board of other
+results (``--results-dir X``) goes to ``X-board`` beside ``X`` (``my-results`` → ``my-results-board``)
+unless ``--out`` says where, so building a board of one's own never overwrites the committed one.
+Its pages name their source relative to themselves, link only files that exist beside them, and
+hold no absolute path of the machine (the reasons of refused results name paths relative to the
+results folder).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -20,7 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from dynfm import __version__
+from dynfm.fileio import atomic_write_text
+from dynfm.harness import load_results
 from dynfm.harness.protocol import Protocol, load_protocol, protocol_loader
 from dynfm.leaderboard import claims as claims_mod
 from dynfm.leaderboard import front_page, tables
@@ -29,7 +41,10 @@ from dynfm.leaderboard import plots as plots_mod
 from dynfm.leaderboard import stats as stats_mod
 from dynfm.leaderboard.validate import Report, find_submissions, validate_folder
 
-PROTOCOL_ORDER = ("paper", "quick", "ip02-fewshot", "ft-budget", "smoke")
+PROTOCOL_ORDER = ("paper", "quick", "ip02-fewshot", "ft-budget", "transfer-cartpole-sim", "smoke")
+DEFAULT_RESULTS = "leaderboard/results"
+DEFAULT_OUT = "leaderboard"
+REPO = Path(__file__).resolve().parents[3]  # the checkout, when dynfm runs from one
 STATS_HEADER = ["win rate [95 % CI]", f"skill vs {tables.LR} [95 % CI]"]
 
 
@@ -47,10 +62,13 @@ class BuildResult:
     def used(self) -> list[Report]:
         return self.valid + self.partial
 
-    def exclusions(self) -> list[tuple[str, str, str]]:
-        """(results folder, protocol or "whole folder", first reason (+ count)) of everything left out."""
+    def exclusions(self, results_dir: str | Path | None = None) -> list[tuple[str, str, str]]:
+        """(results folder, protocol or "whole folder", first reason (+ count)) of everything left out.
+
+        With ``results_dir``, the reasons name paths relative to it (`portable`): what goes on a board."""
         def first(errs: list[str]) -> str:
-            return errs[0] + (f" (+{len(errs) - 1} more)" if len(errs) > 1 else "")
+            text = errs[0] + (f" (+{len(errs) - 1} more)" if len(errs) > 1 else "")
+            return portable(text, results_dir) if results_dir is not None else text
 
         out = []
         for r in self.refused + self.partial:
@@ -86,10 +104,88 @@ def _state_names(dataset_key: str) -> list[str] | None:
         return None
 
 
+def default_out(results_dir: str | Path) -> Path:
+    """Where ``build`` writes without ``--out``: ``leaderboard/`` for the committed results, else ``X-board``
+    beside the results folder ``X``, never the committed board."""
+    if Path(results_dir).resolve() == Path(DEFAULT_RESULTS).resolve():
+        return Path(DEFAULT_OUT)
+    p = Path(os.path.normpath(results_dir))
+    if p.name in ("", ".", ".."):
+        p = p.resolve()
+    return p.with_name(f"{p.name}-board")
+
+
+_ABS = re.compile(r"(?<![\w.~$/-])/(?:[^\s/:;,'\"()]+/)+([^\s/:;,'\"()]*)")
+
+
+def portable(text: str, results_dir: str | Path) -> str:
+    """``text`` with every path made relative: to the results folder (``lr/results.jsonl``), the
+    checkout (``datasets/x/v1/manifest.json``), ``$DYNFM_HOME`` or ``~``; any other absolute path is
+    cut to ``…/name``. A board is published; the layout of the machine that built it is not."""
+    from dynfm.data.cache import home
+
+    roots: list[tuple[str, str]] = []
+    for root, to in (
+        (Path(results_dir), ""),
+        (Path(results_dir).resolve(), ""),
+        (REPO, ""),
+        (home(), "$DYNFM_HOME/"),
+        (Path.home(), "~/"),
+    ):
+        r = os.path.normpath(str(root))
+        if r not in (".", "/") and (r, to) not in roots:
+            roots.append((r, to))
+    for r, to in sorted(roots, key=lambda rt: -len(rt[0])):
+        text = re.sub(r"(?<![\w.~$/-])" + re.escape(r) + "/", lambda _m, to=to: to, text)
+    return _ABS.sub(lambda m: "…/" + m.group(1), text)
+
+
+def _source(results_dir: Path, out: Path) -> tuple[str, bool]:
+    """(the results folder as the board's pages reach it, whether to link it).
+
+    Relative to the output folder where it lies beside it (``results/``, ``../my-results/``); from
+    farther away only its name, unlinked: a path up through the machine's folders is no link a
+    reader of a published board can follow."""
+    try:
+        rel = Path(os.path.relpath(results_dir.resolve(), out.resolve())).as_posix()
+    except ValueError:  # another drive (Windows)
+        rel = "../.."
+    if rel.startswith("../.."):
+        return results_dir.resolve().name + "/", False
+    return rel.rstrip("/") + "/", True
+
+
+def _submitting_link(out: Path) -> str:
+    """How to add a model: a link to docs/submitting.md where it lies beside the board (a checkout)."""
+    if (out / ".." / "docs" / "submitting.md").exists():
+        return "To add a model, see [docs/submitting.md](../docs/submitting.md)."
+    return "To add a model, see `docs/submitting.md` of dynfm."
+
+
+def _runs(reports: list[Report]) -> pd.DataFrame:
+    """The valid runs as one frame of `dynfm.harness.load_results` (a row per run), refused cells dropped.
+
+    A results file with a line that is not JSON (its protocol cell refused by validation) cannot be
+    loaded whole; its valid records are framed directly, in the same columns."""
+    frames = []
+    for r in reports:
+        try:
+            df = load_results(r.folder)
+        except ValueError:
+            df = pd.DataFrame([{"submission": r.folder.name, **rec} for rec in r.records])
+        if not df.empty:
+            frames.append(df[df["protocol"].isin(sorted(r.protocols))])
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _dataset_title(entries: list[tables.Entry], proto: str, ds: str) -> str:
+    """``ds``, or ``trained on A, tested on B`` for the columns of a transfer entry."""
+    train = sorted({e.train_dataset for e in entries if e.protocol == proto and e.dataset == ds and e.train_dataset})
+    return f"trained on {', '.join(train)}, tested on {ds}" if train else ds
+
+
 def _write_atomic(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    atomic_write_text(path, text)  # fsync + rename: a kill never leaves half a page
     return path
 
 
@@ -100,16 +196,17 @@ READING = (
     "**skill** = 1 − median / median(lr) at the same fraction (zero-shot: lr at the smallest fraction), "
     "and the **rank** by median within the fraction column. Zero-shot models run at 0 % and compete in "
     "every column; `reference` models (persistence, parrot, the oracle with the true simulator) are shown "
-    "for scale and never ranked. The overall ranking is the mean rank over all (dataset, fraction) "
-    "columns; *vs lr* is the geometric mean of median / median(lr) (< 1 beats linear regression). Beside them, "
+    "for scale and never ranked (the oracle, at about 1e-14, is marked below the axis of the MSE plots). "
+    "The overall ranking is the mean rank over all (dataset, fraction) columns; *vs lr* is the geometric mean "
+    "of median / median(lr) (< 1 beats linear regression). Beside them, "
     "as fev-bench reports: the pairwise **win rate** and the **skill score** (1 − geometric mean of the "
     "clipped ratio to lr), each with a bootstrap 95 % interval (see the note under each ranking)."
 )
 
 
 def build_leaderboard(
-    results_dir: str | Path = "leaderboard/results",
-    out_dir: str | Path = "leaderboard",
+    results_dir: str | Path = DEFAULT_RESULTS,
+    out_dir: str | Path | None = None,
     *,
     protocols: list[str] | None = None,
     make_plots: bool = True,
@@ -117,12 +214,16 @@ def build_leaderboard(
     current_sha: Callable[[str, str | None], str | None] | None = None,
     readme: str | Path | None = None,
     strict: bool = False,
+    links_as: str | Path | None = None,
 ) -> BuildResult:
     """Validate, aggregate and render; see the module docstring for what is written.
 
     With ``strict``, a refused folder stops the build before anything is written, so the committed
-    leaderboard is never replaced by one that silently lacks a submission."""
-    out = Path(out_dir)
+    leaderboard is never replaced by one that silently lacks a submission. ``out_dir`` defaults to
+    `default_out` of ``results_dir``. ``links_as``: write the pages' links as if they lay in that
+    folder (the demo renders the committed board elsewhere and compares it byte for byte)."""
+    out = Path(out_dir) if out_dir is not None else default_out(results_dir)
+    link_base = Path(links_as) if links_as is not None else out
     res = BuildResult(out=out)
     folders = find_submissions(results_dir) if Path(results_dir).exists() else []
     for f in folders:
@@ -131,10 +232,11 @@ def build_leaderboard(
     if strict and (res.refused or res.partial):
         res.nothing_written = f"--strict, and {len(res.exclusions())} results folder(s) or protocol cell(s) refused"
         return res
-    subs = [(r.submission, r.valid_records) for r in res.used]
-    entries = tables.aggregate(subs)
-    if protocols:
-        entries = [e for e in entries if e.protocol in protocols]
+    kinds = {r.submission.name: (r.submission.kind, bool(r.submission.trained_on_eval_data)) for r in res.used}
+    runs = _runs(res.used)
+    if protocols and not runs.empty:
+        runs = runs[runs["protocol"].isin(protocols)]
+    entries = tables.aggregate(runs, kinds)
     if not entries and (res.refused or res.partial):
         res.nothing_written = (
             "every results folder or protocol cell was refused; an empty board would replace the published one"
@@ -144,19 +246,22 @@ def build_leaderboard(
     res.entries = entries
     standings = tables.overall(entries)
     all_records = [rec for r in res.used for rec in r.valid_records]
-    kinds = {r.submission.name: (r.submission.kind, bool(r.submission.trained_on_eval_data)) for r in res.used}
+    colors = plots_mod.palette({e.model for e in entries})
     fev = {
         (m.protocol, m.model): m
         for m in stats_mod.compute([rec for rec in all_records if not protocols or rec["protocol"] in protocols], kinds)
     }
     proto_names = _proto_order({e.protocol for e in entries})
+    source, linked = _source(Path(results_dir), link_base)
 
     md = [
         "# dynfm leaderboard",
         "",
-        "Generated by `dynfm leaderboard build` from `leaderboard/results/*/results.jsonl` — do not edit by "
+        "Generated by `dynfm leaderboard build` from "
+        + (f"[`{source}*/results.jsonl`]({source})" if linked else f"`{source}*/results.jsonl`")
+        + " — do not edit by "
         "hand. Interactive version: [`index.html`](index.html); all numbers: [`leaderboard.csv`](leaderboard.csv). "
-        "To add a model, see [docs/submitting.md](../docs/submitting.md).",
+        + _submitting_link(link_base),
         "",
         READING,
         "",
@@ -164,7 +269,8 @@ def build_leaderboard(
     sections: list[html_mod.Section] = []
     plots_dir = out / "plots"
     for proto in proto_names:
-        p_obj = next((r.protocols[proto] for r in res.valid if proto in r.protocols), None)
+        p_obj = next((r.protocols[proto] for r in res.used if proto in r.protocols), None)
+        repeats = p_obj.repeats if p_obj else None
         desc = f" — {p_obj.description}" if p_obj and p_obj.description else ""
         ptitle = f"Protocol `{proto}`{desc}"
         md += [f"## {ptitle}", ""]
@@ -202,10 +308,11 @@ def build_leaderboard(
         sec = html_mod.Section(title=f"Protocol {proto}{desc}")
         sec.tables.append(("Overall ranking", html_mod.Table(head, body, vals, css_id=f"overall-{proto}")))
         if body:
-            sec.tables.append(("", html_mod.Table(["note"], [[stats_mod.NOTE]], css_id=f"overall-note-{proto}")))
+            sec.tables.append(("", stats_mod.NOTE))
 
-        cl = claims_mod.evaluate(entries, proto)
-        chead = ["", "finding (PAPER.md)", "test", "verdict", "evidence"]
+        # the paper's claims are about models trained and tested on one dataset: transfer columns stay out
+        cl = claims_mod.evaluate([e for e in entries if e.train_dataset is None], proto)
+        chead = ["", "finding (docs/paper.md)", "test", "verdict", "evidence"]
         cbody = [[c.id, c.finding, c.test, c.verdict, c.evidence] for c in cl]
         md += [
             "### Claims of the paper",
@@ -228,15 +335,28 @@ def build_leaderboard(
 
         for ds in sorted({e.dataset for e in entries if e.protocol == proto}):
             fr_head, wide, detail = tables.dataset_tables(entries, proto, ds)
-            dsec = html_mod.Section(title=f"{ds} ({proto})")
+            absent = tables.absent_models(entries, proto, ds)
+            dtitle = _dataset_title(entries, proto, ds)
+            dsec = html_mod.Section(title=f"{dtitle} ({proto})")
             whead = ["model", "kind", *fr_head]
+            what = (
+                "Median MSE [min, max] over repeats (fractions of the training dataset's pool):"
+                if dtitle != ds
+                else "Median MSE [min, max] over repeats:"
+            )
+            gone = (
+                f"No run with status ok, so no row: {', '.join(f'`{m}`' for m in absent)} (not applicable here)."
+                if absent
+                else ""
+            )
             md += [
-                f"### {ds}",
+                f"### {dtitle}",
                 "",
-                "Median MSE [min, max] over repeats:",
+                what,
                 "",
                 tables.md_table(whead, wide),
                 "",
+                *([gone, ""] if gone else []),
                 "<details><summary>details</summary>",
                 "",
                 tables.md_table(tables.DETAIL_HEADER, detail),
@@ -244,7 +364,7 @@ def build_leaderboard(
                 "</details>",
                 "",
             ]
-            mine = [e for e in entries if e.protocol == proto and e.dataset == ds]
+            mine = [e for e in entries if e.protocol == proto and e.dataset == ds and e.model not in absent]
             dvals = [
                 [
                     None,
@@ -261,6 +381,8 @@ def build_leaderboard(
                 for e in sorted(mine, key=lambda e: (e.fraction, e.rank or 999, e.median or float("inf")))
             ]
             dsec.tables.append(("", html_mod.Table(tables.DETAIL_HEADER, detail, dvals, css_id=f"ds-{proto}-{ds}")))
+            if gone:
+                dsec.tables.append(("", gone))
             if make_plots:
                 stem = plots_dir / proto / ds.replace("@", "-").replace("+", "-")
                 figs: list[tuple[str, Path]] = []
@@ -268,13 +390,17 @@ def build_leaderboard(
                     figs.append(
                         (
                             "MSE range over repeats (median marked)",
-                            plots_mod.mse_range_plot(entries, proto, ds, f"{stem}-mse-range.png"),
+                            plots_mod.mse_range_plot(
+                                entries, proto, ds, f"{stem}-mse-range.png", colors=colors, repeats=repeats
+                            ),
                         )
                     )
                     figs.append(
                         (
                             "error per horizon step",
-                            plots_mod.error_per_step_plot(entries, proto, ds, f"{stem}-error-per-step.png"),
+                            plots_mod.error_per_step_plot(
+                                entries, proto, ds, f"{stem}-error-per-step.png", colors=colors, repeats=repeats
+                            ),
                         )
                     )
                     did, _, preset = ds.partition("+")
@@ -283,7 +409,13 @@ def build_leaderboard(
                         (
                             "predicted vs true, one test window",
                             plots_mod.trajectory_plot(
-                                recs, did, f"{stem}-trajectory.png", preset=preset or None, state_names=_state_names(ds)
+                                recs,
+                                did,
+                                f"{stem}-trajectory.png",
+                                preset=preset or None,
+                                state_names=_state_names(ds),
+                                colors=colors,
+                                protocol=proto,
                             ),
                         )
                     )
@@ -294,7 +426,7 @@ def build_leaderboard(
                 md += [f"![{cap}](plots/{p.relative_to(plots_dir).as_posix()})" for cap, p in figs] + [""]
             sections.append(dsec)
 
-    ex = res.exclusions()
+    ex = res.exclusions(results_dir)
     if ex:
         md += [
             "## Left out",
@@ -320,7 +452,8 @@ def build_leaderboard(
     res.written.append(csv_path)
     page = html_mod.render_page(
         "dynfm leaderboard",
-        "Foundation models of dynamical systems: scores of the dynfm benchmark protocols. " + READING.replace("**", ""),
+        f"Foundation models of dynamical systems: scores of the dynfm benchmark protocols, from `{source}`. "
+        + READING,
         sections,
         footer=f"Built with dynfm {__version__} by dynfm leaderboard build.",
     )
@@ -355,12 +488,13 @@ def cmd_build(args: argparse.Namespace) -> int:
     names, loader = protocol_loader(args.protocol)  # names, or files outside benchmark/
     res = build_leaderboard(
         args.results_dir,
-        args.out,
+        args.out or default_out(args.results_dir),
         protocols=names,
         protocol_loader=loader,
         make_plots=not args.no_plots,
         readme=args.readme,
         strict=args.strict,
+        links_as=args.links_as,
     )
     for r in res.refused + res.partial:
         print(r, file=sys.stderr)
@@ -387,10 +521,27 @@ def register(subparsers: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    b.add_argument("--results-dir", default="leaderboard/results")
-    b.add_argument("--out", default="leaderboard", help="where README.md, index.html, plots/ go")
+    b.add_argument(
+        "--results-dir",
+        default=DEFAULT_RESULTS,
+        metavar="DIR",
+        help=f"a results folder, or a folder of them (default {DEFAULT_RESULTS})",
+    )
+    b.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help=f"where README.md, index.html, leaderboard.csv, plots/ go (default: {DEFAULT_OUT}/ for "
+        f"{DEFAULT_RESULTS}, else DIR-board beside --results-dir DIR; never the committed board)",
+    )
     b.add_argument("--protocol", nargs="+", help="only these protocols: names or files (default: all found)")
     b.add_argument("--no-plots", action="store_true")
+    b.add_argument(
+        "--links-as",
+        default=None,
+        metavar="DIR",
+        help="write the pages' links as if they lay in DIR (to compare a board rendered elsewhere with DIR's)",
+    )
     b.add_argument(
         "--readme",
         default=None,

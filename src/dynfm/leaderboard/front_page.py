@@ -27,6 +27,7 @@ PAPER_DATASETS = ("cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw
 HELD_OUT = "cartpole-ip02-hw"
 FEWSHOT_PROTOCOL = "ip02-fewshot"
 BUDGET_PROTOCOL = "ft-budget"
+NO_TRAINING = ("zero-shot", "training-free", "reference")  # kinds that never fit: no budget to name
 
 
 def _base(ds: str) -> str:
@@ -112,7 +113,7 @@ def budget_table(entries: list[Entry], protocols: dict, study: str, base: str | 
     p_study, p_base = protocols.get(study), protocols.get(base) if base else None
 
     def cap(p: Any, m: str, kind: str) -> str:
-        if kind in ("zero-shot", "reference"):
+        if kind in NO_TRAINING:
             return "no training"
         s = p.budget(m).get("max_seconds") if p is not None else None
         return f"{s:g} s per fit" if s is not None else "its defaults"

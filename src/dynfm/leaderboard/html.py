@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,7 +30,7 @@ th{background:#f4f4f4;cursor:pointer;user-select:none}th.asc::after{content:" \\
 th.desc::after{content:" \\25BC"}tr:nth-child(even) td{background:#fafafa}
 .holds{color:#1a7f37;font-weight:600}.fails{color:#cf222e;font-weight:600}.not-measured{color:#777}
 .figs{display:flex;flex-wrap:wrap;gap:12px}.figs figure{margin:0}.figs img{max-width:100%;border:1px solid #eee}
-.muted{color:#666}code{background:#f4f4f4;padding:0 3px}
+.muted{color:#666}code{background:#f4f4f4;padding:0 3px}.note{max-width:60em;font-size:12px}
 table[id^=claims] td{white-space:normal;min-width:6em;max-width:34em}
 """
 
@@ -67,10 +68,37 @@ class Table:
 
 @dataclass
 class Section:
+    """A heading with its tables and figures; ``intro`` and a ``str`` in ``tables`` are inline Markdown."""
+
     title: str
     intro: str = ""
-    tables: list[tuple[str, Table]] = field(default_factory=list)
+    tables: list[tuple[str, Table | str]] = field(default_factory=list)
     images: list[tuple[str, Path]] = field(default_factory=list)
+
+
+_CODE = re.compile(r"`([^`]+)`")
+_STRONG = re.compile(r"\*\*(?=\S)(.+?)(?<=\S)\*\*")
+_EM = re.compile(r"(?<![\w*])\*(?=\S)([^*]+?)(?<=\S)\*(?![\w*])")
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+
+
+def inline_md(text: str) -> str:
+    """The inline Markdown the board's prose is written in, as HTML: `code`, **strong**, *em*, [links](x).
+
+    The same sentences go into README.md and index.html; shown raw, a reader of the page would see
+    backticks and asterisks. Everything is escaped first, so no markup of the text's own survives;
+    code spans are set aside before emphasis, so a ``*`` inside one stays literal."""
+    parts = _CODE.split(text)  # even: prose, odd: code
+    out = []
+    for i, part in enumerate(parts):
+        esc = html.escape(part, quote=False)
+        if i % 2:
+            out.append(f"<code>{esc}</code>")
+            continue
+        esc = _LINK.sub(lambda m: f'<a href="{html.escape(m.group(2))}">{m.group(1)}</a>', esc)
+        esc = _STRONG.sub(r"<strong>\1</strong>", esc)
+        out.append(_EM.sub(r"<em>\1</em>", esc))
+    return "".join(out)
 
 
 def data_uri(path: str | Path) -> str:
@@ -97,17 +125,18 @@ def render_table(t: Table) -> str:
 
 
 def render_page(title: str, intro: str, sections: list[Section], footer: str = "") -> str:
-    """The whole page as one string (written by the caller atomically)."""
+    """The whole page as one string (written by the caller atomically); ``intro`` and ``footer`` are
+    inline Markdown (`inline_md`)."""
     e = html.escape
-    body = [f"<h1>{e(title)}</h1>", f'<p class="muted">{intro}</p>' if intro else ""]
+    body = [f"<h1>{e(title)}</h1>", f'<p class="muted">{inline_md(intro)}</p>' if intro else ""]
     for s in sections:
         body.append(f"<h2>{e(s.title)}</h2>")
         if s.intro:
-            body.append(f"<p>{s.intro}</p>")
+            body.append(f"<p>{inline_md(s.intro)}</p>")
         for caption, t in s.tables:
             if caption:
                 body.append(f"<h3>{e(caption)}</h3>")
-            body.append(render_table(t))
+            body.append(f'<p class="muted note">{inline_md(t)}</p>' if isinstance(t, str) else render_table(t))
         if s.images:
             body.append('<div class="figs">')
             for cap, path in s.images:
@@ -117,7 +146,7 @@ def render_page(title: str, intro: str, sections: list[Section], footer: str = "
                 )
             body.append("</div>")
     if footer:
-        body.append(f'<p class="muted">{footer}</p>')
+        body.append(f'<p class="muted">{inline_md(footer)}</p>')
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'

@@ -10,24 +10,32 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from dynfm.harness.results_file import RESULTS_FILE, ResultsFile
-from dynfm.harness.submission import FILENAME, Submission, SubmissionError, load_submission
+import pandas as pd
+
+from dynfm.harness import load_results
+from dynfm.harness.results_file import RESULTS_FILE
+from dynfm.harness.submission import FILENAME, SubmissionError, load_submission
 from dynfm.leaderboard import plots, tables
 from dynfm.leaderboard.validate import find_submissions
 
 
-def load_results(dirs: list[str | Path]) -> list[tuple[Submission, list[dict[str, Any]]]]:
-    """(submission, records) of each results folder; a missing submission.yaml defaults the kind."""
-    out = []
+def load_runs(dirs: list[str | Path]) -> tuple[pd.DataFrame, dict[str, tuple[str, bool]]]:
+    """(every run of the folders as one `load_results` frame, kind and leakage flag per model).
+
+    A missing or broken submission.yaml counts the model as from-scratch: a plot of work in
+    progress needs no finished submission."""
+    frames, kinds = [], {}
     for d in dirs:
         for folder in find_submissions(d):
-            recs = ResultsFile(folder / RESULTS_FILE).read() if (folder / RESULTS_FILE).exists() else []
+            if (folder / RESULTS_FILE).exists():
+                frames.append(load_results(folder))
             try:
                 sub = load_submission(folder / FILENAME)
+                kinds[sub.name] = (sub.kind, bool(sub.trained_on_eval_data))
             except (FileNotFoundError, SubmissionError):
-                sub = Submission(name=folder.name, kind="from-scratch")
-            out.append((sub, recs))
-    return out
+                kinds.setdefault(folder.name, ("from-scratch", False))
+    frames = [f for f in frames if not f.empty]
+    return (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()), kinds
 
 
 def _order(protocol: str) -> int:
@@ -37,8 +45,8 @@ def _order(protocol: str) -> int:
 
 
 def cmd_mse_range(args: argparse.Namespace) -> int:
-    subs = load_results(args.results)
-    entries = tables.aggregate(subs)
+    runs, kinds = load_runs(args.results)
+    entries = tables.aggregate(runs, kinds)
     wanted = args.dataset
     keys = sorted({(e.protocol, e.dataset) for e in entries})
     match = [
@@ -62,7 +70,7 @@ def cmd_mse_range(args: argparse.Namespace) -> int:
         raise ValueError(f"dataset {wanted!r} matches {match}: give the full id@version[+preset]")
     proto, ds = match[0]
     out = Path(args.out or f"{ds.replace('@', '-').replace('+', '-')}-{proto}-mse-range.png")
-    plots.mse_range_plot(entries, proto, ds, out, title=args.title)
+    plots.mse_range_plot(entries, proto, ds, out, title=args.title, colors=plots.palette({e.model for e in entries}))
     print(f"wrote {out}")
     return 0
 

@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
+
+from dynfm.fileio import atomic_path
 
 LR = "lr"
 
@@ -54,6 +57,7 @@ class Entry:
     rank: int | None = None
     per_step_median: list[float] = field(default_factory=list)
     leak: bool = False
+    train_dataset: str | None = None  # transfer: the dataset trained on (id or id+preset); None: ``dataset``
 
     @property
     def ranked(self) -> bool:
@@ -82,38 +86,94 @@ def dataset_key(rec: dict[str, Any]) -> str:
     return rec["dataset"] + (f"+{rec['preset']}" if rec.get("preset") else "")
 
 
-def aggregate(submissions: Iterable[tuple[Any, list[dict[str, Any]]]]) -> list[Entry]:
-    """``[(Submission, records)]`` → one `Entry` per (protocol, dataset, model, fraction), ranked."""
-    groups: dict[tuple, list[dict[str, Any]]] = {}
-    kinds: dict[str, tuple[str, bool]] = {}
-    for sub, recs in submissions:
-        kinds[sub.name] = (sub.kind, bool(sub.trained_on_eval_data))
-        for r in recs:
-            key = (r["protocol"], dataset_key(r), r["model"], float(r["fraction"]))
-            groups.setdefault(key, []).append(r)
+def _key(name: Any, preset: Any) -> str | None:
+    """``id`` or ``id+preset``; None where a record has no such dataset (a NaN cell of the frame)."""
+    if not isinstance(name, str) or not name:
+        return None
+    return name + (f"+{preset}" if isinstance(preset, str) and preset else "")
+
+
+KEYS = ["protocol", "dataset_key", "model", "fraction"]
+
+
+def _np(fn: Callable[[np.ndarray], Any]) -> Callable[[pd.Series], float]:
+    """A numpy reduction for ``groupby().agg``: numpy's, not pandas' own (pandas sums in another
+    order, with Kahan compensation), so that every number is bit for bit what numpy gives."""
+    return lambda s: float(fn(s.to_numpy(dtype=np.float64)))
+
+
+def _std(s: pd.Series) -> float:
+    return float(s.to_numpy(dtype=np.float64).std(ddof=1)) if len(s) > 1 else 0.0
+
+
+def _per_step(s: pd.Series) -> list[float]:
+    """Median over repeats of the squared error at each horizon step (only if every run has m steps)."""
+    steps = [v for v in s if isinstance(v, list) and v]
+    if not steps or len({len(v) for v in steps}) != 1:
+        return []
+    return [float(v) for v in np.median(np.asarray(steps, dtype=np.float64), axis=0)]
+
+
+def run_frame(runs: pd.DataFrame) -> pd.DataFrame:
+    """The frame of `dynfm.harness.load_results` (a row per run) with the keys the tables group by.
+
+    Adds ``dataset_key`` (``id`` or ``id+preset``: what is tested on) and ``train_key`` (the dataset
+    trained on, for the records of a transfer entry; None otherwise); ``fraction`` becomes float."""
+    df = runs.copy()
+    for col in ("preset", "train_dataset", "train_preset", "mse_per_step", "nmse", "mse"):
+        if col not in df:
+            df[col] = None
+    df["dataset_key"] = [_key(d, p) for d, p in zip(df["dataset"], df["preset"], strict=True)]
+    df["train_key"] = [_key(d, p) for d, p in zip(df["train_dataset"], df["train_preset"], strict=True)]
+    df["fraction"] = df["fraction"].astype(float)
+    return df
+
+
+def aggregate(runs: pd.DataFrame, kinds: Mapping[str, tuple[str, bool]]) -> list[Entry]:
+    """A frame of runs → one `Entry` per (protocol, dataset, model, fraction), with skill and rank.
+
+    ``runs`` is what `dynfm.harness.load_results` returns (a row per run, a column per record field),
+    or a filtered part of it; ``kinds`` maps a model to (kind, trained_on_eval_data) from its
+    submission.yaml (a model missing there counts as from-scratch, not leaking)."""
+    if runs.empty:
+        return []
+    df = run_frame(runs)
+    counts = df.groupby(KEYS, sort=True).agg(
+        n=("status", lambda s: int((s == "ok").sum())),
+        n_na=("status", lambda s: int((s == "not_applicable").sum())),
+        train_dataset=("train_key", "first"),
+    )
+    ok = df[df["status"] == "ok"]
+    stats = ok.groupby(KEYS, sort=True).agg(
+        median=("mse", _np(np.median)),
+        min=("mse", _np(np.min)),
+        max=("mse", _np(np.max)),
+        q1=("mse", _np(lambda a: np.percentile(a, 25))),
+        q3=("mse", _np(lambda a: np.percentile(a, 75))),
+        mean=("mse", _np(np.mean)),
+        std=("mse", _std),
+        nmse_median=("nmse", _np(np.median)),
+        per_step_median=("mse_per_step", _per_step),
+    )
+    table = counts.join(stats, how="left").reset_index()
     entries = []
-    for (proto, ds, model, frac), recs in sorted(groups.items()):
-        kind, leak = kinds.get(model, ("from-scratch", False))
-        ok = [r for r in recs if r["status"] == "ok"]
+    for row in table.to_dict("records"):
+        kind, leak = kinds.get(row["model"], ("from-scratch", False))
         e = Entry(
-            protocol=proto,
-            dataset=ds,
-            model=model,
+            protocol=row["protocol"],
+            dataset=row["dataset_key"],
+            model=row["model"],
             kind=kind,
-            fraction=frac,
-            n=len(ok),
-            n_na=sum(r["status"] == "not_applicable" for r in recs),
-            leak=leak,
+            fraction=float(row["fraction"]),
+            n=int(row["n"]),
+            n_na=int(row["n_na"]),
+            leak=bool(leak),
+            train_dataset=row["train_dataset"] if isinstance(row["train_dataset"], str) else None,
         )
-        if ok:
-            mse = np.array([r["mse"] for r in ok], dtype=np.float64)
-            e.median, e.min, e.max = float(np.median(mse)), float(mse.min()), float(mse.max())
-            e.q1, e.q3 = (float(v) for v in np.percentile(mse, [25, 75]))
-            e.mean, e.std = float(mse.mean()), float(mse.std(ddof=1)) if len(mse) > 1 else 0.0
-            e.nmse_median = float(np.median([r["nmse"] for r in ok]))
-            steps = [r["mse_per_step"] for r in ok if r.get("mse_per_step")]
-            if steps and len({len(s) for s in steps}) == 1:
-                e.per_step_median = [float(v) for v in np.median(np.asarray(steps, dtype=np.float64), axis=0)]
+        if e.n:
+            for f in ("median", "min", "max", "q1", "q3", "mean", "std", "nmse_median"):
+                setattr(e, f, float(row[f]))
+            e.per_step_median = row["per_step_median"]
         entries.append(e)
     _skill_and_rank(entries)
     return entries
@@ -132,38 +192,73 @@ def column(entries: list[Entry], protocol: str, dataset: str, frac: float) -> li
     ]
 
 
-def _ranks(col: list[Entry]) -> dict[int, int]:
-    """Competition ranks ("1224") by median MSE among ranked entries; keyed by id(entry)."""
-    ranked = sorted((e for e in col if e.ranked), key=lambda e: e.median)
-    out: dict[int, int] = {}
-    for i, e in enumerate(ranked):
-        out[id(e)] = out[id(ranked[i - 1])] if i and e.median == ranked[i - 1].median else i + 1
-    return out
+def entry_frame(entries: list[Entry]) -> pd.DataFrame:
+    """The entries as a frame (``i`` = position in ``entries``), for the rank and skill computations."""
+    return pd.DataFrame(
+        {
+            "i": range(len(entries)),
+            "protocol": [e.protocol for e in entries],
+            "dataset": [e.dataset for e in entries],
+            "model": [e.model for e in entries],
+            "kind": [e.kind for e in entries],
+            "fraction": [e.fraction for e in entries],
+            "median": [np.nan if e.median is None else e.median for e in entries],
+            "ranked": [e.ranked for e in entries],
+        }
+    )
+
+
+def columns_frame(ef: pd.DataFrame) -> pd.DataFrame:
+    """Every (entry, column) pair of the ranking: ``col`` is the fraction column an entry competes in.
+
+    The columns of a dataset are its trained fractions (0 % alone for a test-only dataset); a
+    trained entry competes in its own, a zero-shot entry (0 %) in every one. ``lr`` is the median
+    of ``lr`` in that column (NaN where there is none, or it is 0); rows are in (protocol,
+    dataset, column) order, as the mean rank and the lr ratio average them."""
+    pd_keys = ["protocol", "dataset"]
+    trained = ef[ef["fraction"] > 0]
+    cols = trained[[*pd_keys, "fraction"]].drop_duplicates().rename(columns={"fraction": "col"})
+    test_only = ef[pd_keys].drop_duplicates().merge(cols[pd_keys].drop_duplicates(), how="left", indicator=True)
+    test_only = test_only[test_only["_merge"] == "left_only"].drop(columns="_merge").assign(col=0.0)
+    cols = pd.concat([cols, test_only], ignore_index=True)
+    pairs = pd.concat(
+        [trained.assign(col=trained["fraction"]), ef[ef["fraction"] == 0.0].merge(cols, on=pd_keys)],
+        ignore_index=True,
+    )
+    lr = ef[(ef["model"] == LR) & ef["median"].notna() & (ef["median"] != 0)]
+    lr = lr[[*pd_keys, "fraction", "median"]].rename(columns={"fraction": "col", "median": "lr"})
+    pairs = pairs.merge(lr, on=[*pd_keys, "col"], how="left")
+    return pairs.sort_values([*pd_keys, "col", "i"], kind="stable").reset_index(drop=True)
+
+
+def _ranked_columns(ef: pd.DataFrame) -> pd.DataFrame:
+    """`columns_frame` of the ranked entries with ``rank``: competition ranks ("1224") by median MSE."""
+    pairs = columns_frame(ef)
+    pairs = pairs[pairs["ranked"]].copy()
+    pairs["rank"] = pairs.groupby(["protocol", "dataset", "col"])["median"].rank(method="min").astype(int)
+    return pairs
 
 
 def _skill_and_rank(entries: list[Entry]) -> None:
-    for proto, ds in sorted({(e.protocol, e.dataset) for e in entries}):
-        fracs = trained_fractions(entries, proto, ds)
-        lr = {
-            e.fraction: e.median
-            for e in entries
-            if e.protocol == proto and e.dataset == ds and e.model == LR and e.median
-        }
-        for e in entries:
-            if e.protocol != proto or e.dataset != ds or e.median is None:
-                continue
-            ref = lr.get(e.fraction if e.fraction > 0 else (fracs[0] if fracs else -1))
-            e.skill = None if not ref else 1.0 - e.median / ref
-        if not fracs:  # zero-shot only (a test-only dataset): rank the zero-shot column itself
-            r = _ranks(column(entries, proto, ds, 0.0))
-            for e in column(entries, proto, ds, 0.0):
-                e.rank = r.get(id(e))
-            continue
-        for i, f in enumerate(fracs):
-            r = _ranks(column(entries, proto, ds, f))
-            for e in column(entries, proto, ds, f):
-                if e.fraction == f or (e.fraction == 0.0 and i == 0):
-                    e.rank = r.get(id(e))
+    if not entries:
+        return
+    ef = entry_frame(entries)
+    first = ef[ef["fraction"] > 0].groupby(["protocol", "dataset"])["fraction"].min().rename("first")
+    ef = ef.merge(first, left_on=["protocol", "dataset"], right_index=True, how="left")
+    # skill: against lr at the same fraction; a zero-shot entry against lr at the smallest trained one
+    ef["ref"] = ef["fraction"].where(ef["fraction"] > 0, ef["first"])
+    lr = ef[(ef["model"] == LR) & ef["median"].notna() & (ef["median"] != 0)]
+    lr = lr[["protocol", "dataset", "fraction", "median"]].rename(columns={"fraction": "ref", "median": "lr"})
+    ef = ef.merge(lr, on=["protocol", "dataset", "ref"], how="left")
+    ef["skill"] = 1.0 - ef["median"] / ef["lr"]
+    # rank: in its own column; a zero-shot entry shows its rank in the smallest-data column
+    ranks = _ranked_columns(ef.drop(columns=["lr"]))
+    ranks = ranks[ranks["col"] == ranks["fraction"].where(ranks["fraction"] > 0, ranks["first"].fillna(0.0))]
+    rank_of = dict(zip(ranks["i"], ranks["rank"], strict=True))
+    for i, skill in zip(ef["i"], ef["skill"], strict=True):
+        e = entries[i]
+        e.skill = None if e.median is None or not math.isfinite(skill) else float(skill)
+        e.rank = int(rank_of[i]) if i in rank_of else None
 
 
 @dataclass
@@ -180,53 +275,40 @@ class Standing:
     position: int = 0
 
 
+def _geo_ratio(g: pd.DataFrame) -> float | None:
+    """exp(mean log(median / lr)) over the columns that have lr (math.log, in column order)."""
+    logs = [math.log(m / r) for m, r in zip(g["median"], g["lr"], strict=True) if m and r == r]
+    return float(math.exp(np.mean(logs))) if logs else None
+
+
 def overall(entries: list[Entry]) -> list[Standing]:
     """Mean rank over every (dataset, fraction) column of each protocol (see module docstring)."""
-    out: list[Standing] = []
-    for proto in sorted({e.protocol for e in entries}):
-        ranks: dict[str, list[int]] = {}
-        ratios: dict[str, list[float]] = {}
-        dsets: dict[str, set[str]] = {}
-        kinds = {e.model: e.kind for e in entries if e.protocol == proto}
-        for ds in sorted({e.dataset for e in entries if e.protocol == proto}):
-            fracs = trained_fractions(entries, proto, ds) or [0.0]
-            lr = {
-                e.fraction: e.median
-                for e in entries
-                if e.protocol == proto and e.dataset == ds and e.model == LR and e.median
-            }
-            for f in fracs:
-                col = column(entries, proto, ds, f)
-                r = _ranks(col)
-                for e in col:
-                    if id(e) not in r:
-                        continue
-                    ranks.setdefault(e.model, []).append(r[id(e)])
-                    dsets.setdefault(e.model, set()).add(ds)
-                    if lr.get(f) and e.median:
-                        ratios.setdefault(e.model, []).append(math.log(e.median / lr[f]))
-        rows = [
-            Standing(
-                protocol=proto,
-                model=m,
-                kind=kinds[m],
-                mean_rank=float(np.mean(v)),
-                n_columns=len(v),
-                n_datasets=len(dsets[m]),
-                lr_ratio=float(math.exp(np.mean(ratios[m]))) if ratios.get(m) else None,
-            )
-            for m, v in ranks.items()
-        ]
-        rows.sort(key=lambda s: (s.mean_rank, s.lr_ratio if s.lr_ratio is not None else math.inf, s.model))
-        for i, s in enumerate(rows, 1):
-            s.position = i
-        out += rows
-    return out
+    if not entries:
+        return []
+    ranks = _ranked_columns(entry_frame(entries))
+    rows = [
+        Standing(
+            protocol=proto,
+            model=model,
+            kind=g["kind"].iloc[0],
+            mean_rank=float(np.mean(g["rank"].to_numpy())),
+            n_columns=len(g),
+            n_datasets=int(g["dataset"].nunique()),
+            lr_ratio=_geo_ratio(g),
+        )
+        for (proto, model), g in ranks.groupby(["protocol", "model"], sort=True)
+    ]
+    rows.sort(key=lambda s: (s.protocol, s.mean_rank, s.lr_ratio if s.lr_ratio is not None else math.inf, s.model))
+    pos: dict[str, int] = {}
+    for s in rows:
+        pos[s.protocol] = s.position = pos.get(s.protocol, 0) + 1
+    return rows
 
 
 CSV_FIELDS = [
     "protocol",
     "dataset",
+    "train_dataset",
     "model",
     "kind",
     "fraction",
@@ -256,22 +338,31 @@ def write_csv(
     path = Path(path)
     extra = extra or {}
     extra_fields = list(dict.fromkeys(k for v in extra.values() for k in v))
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS + extra_fields)
         w.writeheader()
         for e in entries:
             d = asdict(e)
             d.update(extra.get((e.protocol, e.model), {}))
             w.writerow({k: ("" if d.get(k) is None else d[k]) for k in CSV_FIELDS + extra_fields})
-    tmp.replace(path)
+
+
+def absent_models(entries: list[Entry], protocol: str, dataset: str) -> list[str]:
+    """Models with records on a dataset but no run with status ok (the oracle on a recording).
+
+    The tables leave them out, an empty row says nothing, and name them under the table instead."""
+    mine = [e for e in entries if e.protocol == protocol and e.dataset == dataset]
+    return sorted({e.model for e in mine} - {e.model for e in mine if e.n > 0})
 
 
 def dataset_tables(
     entries: list[Entry], protocol: str, dataset: str
 ) -> tuple[list[str], list[list[str]], list[list[str]]]:
-    """(fraction headers, wide rows "median [min, max]" per fraction, detail rows) of one dataset."""
-    mine = [e for e in entries if e.protocol == protocol and e.dataset == dataset]
+    """(fraction headers, wide rows "median [min, max]" per fraction, detail rows) of one dataset.
+
+    Only models with at least one ok run get a row (see `absent_models`)."""
+    gone = set(absent_models(entries, protocol, dataset))
+    mine = [e for e in entries if e.protocol == protocol and e.dataset == dataset and e.model not in gone]
     fracs = sorted({e.fraction for e in mine})
     models = sorted(
         {e.model for e in mine}, key=lambda m: min((e.rank or 999, e.median or math.inf) for e in mine if e.model == m)

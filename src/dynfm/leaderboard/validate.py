@@ -5,14 +5,16 @@ reason, each naming the file, line and field — unless:
 
 * ``submission.yaml`` is well formed (`dynfm.harness.submission`);
 * every line of ``results.jsonl`` is a complete JSON record with the fields and types of
-  DESIGN.md "Results", its ``model`` is the submission's name, and no number is NaN or inf;
+  docs/design.md, "Results", its ``model`` is the submission's name, and no number is NaN or inf;
 * no run appears twice;
 * all runs of a protocol used the same pretrained weights (field ``checkpoint_sha256``, where the
   model has a checkpoint);
 * every run of the protocol's matrix is there (full coverage), none failed, none extra, and the
   protocol file still hashes to the ``protocol_sha256`` of the records;
 * each record's ``dataset_sha256`` equals the sha256 of the dataset's current manifest — results
-  computed on an older build of a dataset are refused, naming both hashes;
+  computed on an older build of a dataset are refused, naming both hashes; a record of a transfer
+  entry names the training dataset of the protocol, and (where it trained) its
+  ``train_dataset_sha256`` is that dataset's published manifest;
 * the records were written by a compatible dynfm (same major version; for 0.x the same minor)
   that is not newer than this one;
 * the leakage flag is false (a model that saw evaluation data may only be a ``reference``), and
@@ -21,7 +23,6 @@ reason, each naming the file, line and field — unless:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -31,9 +32,10 @@ from pathlib import Path
 from typing import Any
 
 from dynfm import __version__
+from dynfm.fileio import sha256_file
 from dynfm.harness.protocol import Protocol, load_protocol
 from dynfm.harness.results_file import RESULTS_FILE, run_key
-from dynfm.harness.runner import STATUSES
+from dynfm.harness.run_cell import STATUSES
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
 from dynfm.harness.submission import Submission, SubmissionError, kind_hint, load_submission
 
@@ -138,7 +140,7 @@ def published_sha256(spec: str, preset: str | None) -> str | None:
         path = registry.resolve(spec).published_manifest_for(preset)
     except (FileNotFoundError, KeyError, ValueError):
         return None
-    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+    return sha256_file(path) if path.exists() else None
 
 
 def _published_path(spec: str, preset: str | None) -> str:
@@ -448,6 +450,7 @@ def _check_cell(
                     f"manifest sha256 {s}, but the published manifest ({_published_path(ds, preset)}) has sha256 "
                     f"{cur}; fix: rebuild ({build}), delete these lines and rerun on the current version ({rerun})"
                 )
+    _check_trained_on(rep, pname, items, res_path, proto, sha_of, rerun)
     if sub is not None and sub.kind == "zero-shot":
         evaluated = {d.id.split("@")[0] for d in proto.datasets}
         leaked = sorted({p.split("@")[0] for p in (sub.pretraining_data or [])} & evaluated)
@@ -456,6 +459,66 @@ def _check_cell(
                 f"{rep.folder / SUBMISSION_FILE}: field 'pretraining_data' names evaluated "
                 f"dataset(s) {leaked} of protocol {pname}: that is not zero-shot"
             )
+
+
+def _check_trained_on(
+    rep: Report,
+    pname: str,
+    items: list[tuple[int, dict[str, Any]]],
+    res_path: Path,
+    proto: Protocol,
+    sha_of: Callable[[str, str | None], str | None],
+    rerun: str,
+) -> None:
+    """The training side of a transfer entry: the dataset the protocol names, at its published manifest.
+
+    A record of a transfer entry names the dataset it was trained on (``train_dataset``,
+    ``train_preset``) and that dataset's manifest (``train_dataset_sha256``); a run that trained
+    (fraction > 0) on another build of it is no more comparable than one tested on another build."""
+    entries = {(d.id, d.preset): d for d in proto.datasets}
+    by_train: dict[tuple[str, str | None], dict[str | None, list[int]]] = {}
+    for i, r in items:
+        d = entries.get((r["dataset"], r.get("preset")))
+        if d is None or not d.transfer:
+            if r.get("train_dataset") is not None:
+                rep.cell_error(pname, f"{res_path}: line {i}: field 'train_dataset' is {r['train_dataset']!r}, but "
+                                      f"protocol {pname} trains on {r['dataset']} itself; fix: delete the line")
+            continue
+        got = (r.get("train_dataset"), r.get("train_preset"))
+        if got != (d.train_id, d.train_preset):
+            rep.cell_error(
+                pname,
+                f"{res_path}: line {i}: fields 'train_dataset', 'train_preset' are {got[0]!r}, {got[1]!r}, but "
+                f"protocol {pname} trains {d.key} on {d.train_id!r}, {d.train_preset!r}; fix: rerun {rerun}",
+            )
+            continue
+        if float(r["fraction"]) > 0:
+            by_train.setdefault(got, {}).setdefault(r.get("train_dataset_sha256"), []).append(i)
+    for (ds, preset), shas in sorted(by_train.items(), key=str):
+        label = ds + (f" (preset {preset})" if preset else "")
+        lines = sorted(sum(shas.values(), []))
+        try:
+            cur = sha_of(ds, preset)
+        except Exception as exc:  # noqa: BLE001 - a broken definition is a reason, not a crash
+            rep.cell_error(pname, f"{res_path}: {_lines(lines)}: training dataset {label}: cannot read its manifest: "
+                                  f"{exc}")
+            continue
+        if cur is None:
+            rep.cell_error(
+                pname,
+                f"{res_path}: {_lines(lines)}: field 'train_dataset_sha256': training dataset {label} has no "
+                f"published manifest ({_published_path(ds, preset)}) to compare with; fix: publish its manifest.json "
+                "there, or train on a published dataset",
+            )
+            continue
+        for s, ls in sorted(shas.items(), key=str):
+            if s != cur:
+                rep.cell_error(
+                    pname,
+                    f"{res_path}: {_lines(ls)}: field 'train_dataset_sha256': these runs trained on training dataset "
+                    f"{label} with manifest sha256 {s}, but its published manifest ({_published_path(ds, preset)}) "
+                    f"has sha256 {cur}; fix: rebuild it, delete these lines and rerun ({rerun})",
+                )
 
 
 def _cells(cells: list[tuple]) -> str:

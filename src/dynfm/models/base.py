@@ -1,4 +1,4 @@
-"""The `Predictor` interface every model implements (DESIGN.md, "Model interface").
+"""The `Predictor` interface every model implements (docs/design.md, "Model interface").
 
 A predictor is given the context states ``x[0:c]``, the context actions ``u[0:c]`` and the future
 actions ``u[c:c+m]`` and returns the ``m`` future states. It never sees a test state after the
@@ -13,6 +13,7 @@ context. Two optional hooks let the harness treat special models fairly:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -28,6 +29,37 @@ class Predictor(Protocol):
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None: ...
 
     def predict(self, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.ndarray) -> np.ndarray: ...
+
+
+class BuiltinModel:
+    """What the catalog of built-in models (`dynfm.models.catalog`) reads from a built-in's class.
+
+    Every built-in says who it is on the class itself, so that the registry, the harness's kinds
+    and pretraining data, ``dynfm bench plan``, the cards and the Makefile all read one source:
+
+    * ``name``: the ``--model`` name; ``kind``: the submission kind (docs/submitting.md);
+    * ``pretraining_data``: the datasets behind its weights (``None``: none);
+    * ``release``: the ``baselines/<release>/`` folder its released weights live in (``None``: none);
+    * ``published``: run by ``make publish`` onto the committed leaderboard;
+    * `planned_fit_steps` / `training_step`: the optimizer steps of one fit and one real step to
+      time, for the models that train by gradient steps (``None`` for the others).
+    """
+
+    name: str = ""
+    kind: str = "from-scratch"
+    pretraining_data: list[str] | None = None
+    release: str | None = None
+    published: bool = False
+
+    @classmethod
+    def planned_fit_steps(cls, n_train: int, budget: dict[str, Any], *, traj_len: int | None = None) -> int | None:
+        """Optimizer steps of one fit on ``n_train`` trajectories (an upper bound); ``None``: no steps."""
+        return None
+
+    @classmethod
+    def training_step(cls, device: str) -> Callable[[], None] | None:
+        """A closure running one real training step on ``device``, to time it; ``None``: no steps."""
+        return None
 
 
 def check_predict_inputs(

@@ -16,16 +16,18 @@ state as the target (``target="next"``), not the increment.
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn as nn
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.base import check_predict_inputs
+from dynfm.models.base import BuiltinModel, check_predict_inputs
 from dynfm.models.linear import rollout
 
 
@@ -57,11 +59,51 @@ class _Windows:
         return feats, (nxt - last - self.dmu) / self.dsd
 
 
-class FNN:
+class FNN(BuiltinModel):
     """``fnn``: MLP with hidden layers ``hidden`` (ReLU) on windows of ``window`` (x, u) pairs."""
 
     name = "fnn"
     kind = "from-scratch"
+    published = True
+
+    @classmethod
+    def planned_fit_steps(cls, n_train: int, budget: dict[str, Any], *, traj_len: int | None = None) -> int | None:
+        """The steps `fit` plans: ``max_epochs`` epochs of ``min(ceil(windows / batch), steps_per_epoch)``.
+
+        ``windows = n_train · (traj_len - window)``; without ``traj_len`` an epoch counts as
+        ``steps_per_epoch`` (an upper bound). ``max_steps`` caps the total, as in `fit`.
+        """
+        # FNN's own constructor defaults (a subclass such as fnn-paper takes **kw and fixes the target)
+        kw = {k: p.default for k, p in inspect.signature(FNN.__init__).parameters.items() if k != "self"}
+        kw.update(budget)
+        per_epoch: int | None = None
+        if traj_len is not None:
+            w = max(1, min(int(kw["window"]), traj_len - 1))
+            per_epoch = math.ceil(n_train * (traj_len - w) / int(kw["batch_size"]))
+        if kw["steps_per_epoch"]:
+            per_epoch = int(kw["steps_per_epoch"]) if per_epoch is None else min(per_epoch, int(kw["steps_per_epoch"]))
+        if per_epoch is None:
+            raise ValueError("fnn: planning a fit without steps_per_epoch needs the trajectory length")
+        planned = int(kw["max_epochs"]) * per_epoch
+        return planned if kw.get("max_steps") is None else min(planned, int(kw["max_steps"]))
+
+    @classmethod
+    def training_step(cls, device: str) -> Callable[[], None] | None:
+        """One Adam step of the default network on cart-pole shapes (d_x 4, d_u 1), a batch of ``batch_size``."""
+        model = cls()
+        d_in = model.window * (4 + 1)
+        dev = torch.device(device)
+        net = model.build_net(d_in, 4).to(dev)
+        opt = torch.optim.Adam(net.parameters(), lr=model.lr)
+        z, y = torch.randn(model.batch_size, d_in, device=dev), torch.randn(model.batch_size, 4, device=dev)
+
+        def step() -> None:
+            loss = torch.nn.functional.mse_loss(net(z), y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+        return step
 
     def __init__(
         self,
@@ -232,6 +274,7 @@ class FNNPaper(FNN):
     """
 
     name = "fnn-paper"
+    published = False  # a row for the paper's findings, run on demand
 
     def __init__(self, **kw: object) -> None:
         if "target" in kw:

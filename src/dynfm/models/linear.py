@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.base import check_predict_inputs
+from dynfm.models.base import BuiltinModel, check_predict_inputs
 
 
 def window_design(x: np.ndarray, u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -77,11 +77,12 @@ def rollout(step_fn: Any, x_ctx: np.ndarray, u_ctx: np.ndarray, u_future: np.nda
 RIDGE_GRID = (0.0, 1e-9, 1e-7, 1e-5, 1e-3, 1e-1)
 
 
-class LinearRegression:
+class LinearRegression(BuiltinModel):
     """``lr``: closed-form least squares (optional ridge) on windows of ``window`` (x, u) pairs."""
 
     name = "lr"
     kind = "from-scratch"
+    published = True
 
     def __init__(self, window: int = 32, ridge: float | str = "auto", max_design_elems: int = 20_000_000) -> None:
         if int(window) < 1:
@@ -177,6 +178,7 @@ class LinearRegressionPaper(LinearRegression):
     """
 
     name = "lr-paper"
+    published = False  # a row for the paper's findings, run on demand
 
     def __init__(self, window: int = 32, max_design_elems: int = 20_000_000) -> None:
         super().__init__(window=window, ridge=0.0, max_design_elems=max_design_elems)

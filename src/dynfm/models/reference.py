@@ -20,15 +20,17 @@ from typing import Any
 import numpy as np
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.base import check_predict_inputs
+from dynfm.models.base import BuiltinModel, check_predict_inputs
+from dynfm.systems import has_simulator, simulator_from_params
 
 
-class Persistence:
+class Persistence(BuiltinModel):
     """``persistence``: ``x̂[c+i] = x[c-1]`` for every horizon step."""
 
     name = "persistence"
     kind = "reference"
     zero_shot = True
+    published = True
     n_params = 0
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
@@ -39,7 +41,7 @@ class Persistence:
         return np.repeat(x[:, -1:], uf.shape[1], axis=1).astype(np.float32)
 
 
-class Parrot:
+class Parrot(BuiltinModel):
     """``parrot``: context parroting with a motif of ``motif`` steps (states standardized per window).
 
     The candidate motifs are the context segments ``x[j-k:j]`` with ``k <= j <= c - exclude``
@@ -53,6 +55,7 @@ class Parrot:
     name = "parrot"
     kind = "reference"
     zero_shot = True
+    published = True
     n_params = 0
 
     def __init__(self, motif: int = 4, use_actions: bool = False, exclude: int | None = None) -> None:
@@ -98,7 +101,7 @@ def _has_simulator(meta: Mapping[str, Any]) -> bool:
     return False
 
 
-class Oracle:
+class Oracle(BuiltinModel):
     """``oracle``: the true one-step simulator of each window, rolled out from the last context state.
 
     ``predict(..., params=[json per window], extra=...)``: ``extra`` carries per-window arrays that
@@ -110,6 +113,7 @@ class Oracle:
     name = "oracle"
     kind = "reference"
     zero_shot = True
+    published = True
     needs_params = True
     n_params = 0
 
@@ -148,8 +152,6 @@ class Oracle:
         params: Sequence[str | Mapping[str, Any]] | None = None,
         extra: Any = None,
     ) -> np.ndarray:
-        from dynfm.systems import has_simulator, simulator_from_params
-
         x, u, uf = check_predict_inputs(x_ctx, u_ctx, u_future)
         b, c, dx = x.shape
         m = uf.shape[1]

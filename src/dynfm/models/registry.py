@@ -1,7 +1,7 @@
-"""Built-in models by name, and ``--model SPEC`` resolution (DESIGN.md, "Model interface").
+"""Built-in models by name, and ``--model SPEC`` resolution (docs/design.md, "Model interface").
 
-``get(name, **kw)`` builds one of the ten built-ins; every one has ``n_params`` (0 for the
-references, the fitted size for ``lr``/``fnn`` once fitted). ``resolve_factory(spec)`` turns a
+``get(name, **kw)`` builds a built-in of the catalog (`dynfm.models.catalog`); every one has
+``n_params`` (0 for the references, the fitted size for ``lr``/``fnn`` once fitted). ``resolve_factory(spec)`` turns a
 ``--model`` spec — a built-in name, ``path/to/model.py:ClassName``, ``package.module:ClassName``
 or an entry point of group ``dynfm.models`` — into a checked `ResolvedModel` (factory, default
 name, built-in or not) without building it; a bad spec is a `ModelSpecError` that says what to
@@ -25,35 +25,9 @@ from typing import Any
 
 import yaml
 
-# name -> (module, class). The harness's BUILTINS tuple lists the same names.
-BUILTINS: dict[str, tuple[str, str]] = {
-    "lr": ("dynfm.models.linear", "LinearRegression"),
-    "fnn": ("dynfm.models.fnn", "FNN"),
-    "lr-paper": ("dynfm.models.linear", "LinearRegressionPaper"),
-    "fnn-paper": ("dynfm.models.fnn", "FNNPaper"),
-    "st": ("dynfm.models.foundation", "SmallTransformer"),
-    "fm-pre": ("dynfm.models.foundation", "FMPretrained"),
-    "fm-ft": ("dynfm.models.foundation", "FMFinetuned"),
-    "fm-pre-control": ("dynfm.models.foundation", "FMPretrainedControl"),
-    "fm-ft-control": ("dynfm.models.foundation", "FMFinetunedControl"),
-    "fm-pre-mech": ("dynfm.models.foundation", "FMPretrainedMech"),
-    "fm-ft-mech": ("dynfm.models.foundation", "FMFinetunedMech"),
-    "persistence": ("dynfm.models.reference", "Persistence"),
-    "parrot": ("dynfm.models.reference", "Parrot"),
-    "oracle": ("dynfm.models.reference", "Oracle"),
-}
+from dynfm.models.catalog import BUILTINS, builtin_class
+
 ENTRY_POINT_GROUP = "dynfm.models"
-
-
-def names() -> list[str]:
-    return list(BUILTINS)
-
-
-def builtin_class(name: str) -> type:
-    if name not in BUILTINS:
-        raise KeyError(f"unknown model {name!r}; built-in models: {', '.join(BUILTINS)}")
-    mod, cls = BUILTINS[name]
-    return getattr(importlib.import_module(mod), cls)
 
 
 def _instantiate(factory: Callable[..., Any], kw: dict[str, Any], what: str) -> Any:

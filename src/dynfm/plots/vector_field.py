@@ -24,6 +24,13 @@ def plot_vector_fields(spec: str, out: Path, n: int = 4, seed: int = 0) -> Path:
     from dynfm.systems.rkhs import evaluate
 
     cfg = resolve(spec).resolved_config()
+    if cfg.get("builder") != "rkhs":
+        # a vector field over [x_min, x_max]² is a picture of a first-order field x' = f(x); the
+        # second-order corpus (rkhs-mech) has its own figure of sample trajectories in its card
+        raise ValueError(
+            f"{spec}: vector-field plots are for first-order RKHS corpora (config.yaml builder: rkhs), "
+            f"this dataset's builder is {cfg.get('builder')!r}; its card's figure shows sample trajectories"
+        )
     g = validate_generator(cfg)
     g = {**g, "d_x": [2]}
     if g["actions"] is not None:

@@ -8,39 +8,19 @@ A simulator module registers a factory under its ``params["kind"]``; the factory
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from typing import Any
 
-import numpy as np
+# the simulator modules, imported for their registration (numpy only: light)
+from dynfm.systems import cartpole, mech, rkhs  # noqa: F401
+from dynfm.systems.base import FACTORIES, Stepper, register_simulator
 
-Stepper = Callable[[np.ndarray, np.ndarray], np.ndarray]
-_FACTORIES: dict[str, Callable[[dict[str, Any]], Stepper]] = {}
-
-
-def register_simulator(kind: str) -> Callable:
-    """Decorator: ``@register_simulator("cartpole") def make(params) -> Stepper``."""
-
-    def deco(fn: Callable[[dict[str, Any]], Stepper]) -> Callable[[dict[str, Any]], Stepper]:
-        _FACTORIES[kind] = fn
-        return fn
-
-    return deco
-
-
-def _load_builtin() -> None:
-    # Imported for their registration side effect; kept lazy so `import dynfm` stays light.
-    from dynfm.systems import mech, rkhs  # noqa: F401
-
-    try:
-        from dynfm.systems import cartpole  # noqa: F401
-    except ImportError:  # pragma: no cover - while a system module is being added
-        pass
+__all__ = ["Stepper", "has_simulator", "register_simulator", "simulator_from_params"]
 
 
 def has_simulator(params: dict[str, Any] | str) -> bool:
+    """Whether a trajectory's ``params`` name a simulator dynfm has (the oracle applies only then)."""
     p = json.loads(params) if isinstance(params, str) else params
-    _load_builtin()
-    return p.get("kind") in _FACTORIES
+    return p.get("kind") in FACTORIES
 
 
 def simulator_from_params(params: dict[str, Any] | str, **extra: Any) -> Stepper:
@@ -50,9 +30,8 @@ def simulator_from_params(params: dict[str, Any] | str, **extra: Any) -> Stepper
     ``f_support`` and ``f_alpha`` columns).
     """
     p = json.loads(params) if isinstance(params, str) else dict(params)
-    _load_builtin()
     kind = p.get("kind")
-    if kind not in _FACTORIES:
-        raise KeyError(f"no simulator for params kind {kind!r}; known: {sorted(_FACTORIES)}")
+    if kind not in FACTORIES:
+        raise KeyError(f"no simulator for params kind {kind!r}; known: {sorted(FACTORIES)}")
     p.update(extra)
-    return _FACTORIES[kind](p)
+    return FACTORIES[kind](p)

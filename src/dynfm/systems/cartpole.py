@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.systems import Stepper, register_simulator
+from dynfm.systems.base import Stepper, register_simulator
 
 # Gymnasium CartPole-v1 defaults.
 DEFAULTS: dict[str, float] = {

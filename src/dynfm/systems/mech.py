@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.systems import Stepper, register_simulator
+from dynfm.systems.base import Stepper, register_simulator
 
 
 def rkhs_norms(support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.systems import register_simulator
+from dynfm.systems.base import register_simulator
 
 
 def rbf_gram(a: np.ndarray, b: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:

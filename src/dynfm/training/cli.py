@@ -14,6 +14,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dynfm.fileio import atomic_write_bytes
+from dynfm.training.config import TrainConfig
+from dynfm.training.synthetic import damped_oscillators
+
+# torch and the modules built on it (the network, model folders, the trainer, the card, which reads
+# model folders) and pyarrow (the data API) are imported inside the commands: `dynfm` registers
+# every group's parser, and `dynfm datasets list` must not pay for torch.
+
 DEFAULTS_PRETRAIN: dict[str, Any] = {
     "lr": 1e-3,
     "warmup_steps": 100,
@@ -129,7 +137,7 @@ def register(subparsers: Any) -> None:
 
 
 def run_card(args: argparse.Namespace) -> int:
-    from dynfm.training import card
+    from dynfm.training import card  # heavy: see the note at the imports
 
     if args.readme:
         changed = card.update_card(args.folder, args.readme)
@@ -140,8 +148,6 @@ def run_card(args: argparse.Namespace) -> int:
 
 
 def _train_config(args: argparse.Namespace, defaults: dict[str, Any]) -> Any:
-    from dynfm.training.trainer import TrainConfig
-
     kw = dict(defaults)
     for name in (
         "steps",
@@ -187,13 +193,11 @@ def _train_config(args: argparse.Namespace, defaults: dict[str, Any]) -> Any:
 
 def _load(args: argparse.Namespace, split: str, **kw: Any) -> Any:
     if args.synthetic:
-        from dynfm.training.synthetic import damped_oscillators
-
         n = args.synthetic if split == "train" else max(16, args.synthetic // 10)
         return damped_oscillators(n, 64, d_x=4, mixed_dims=True, seed=args.seed * 7 + (split == "val"))
     if not args.dataset:
         raise ValueError("give --dataset ID (or --synthetic N for generated trajectories)")
-    from dynfm.data.api import load_dataset
+    from dynfm.data.api import load_dataset  # heavy (pyarrow): see the note at the imports
 
     return load_dataset(args.dataset, split=split, preset=args.preset, **kw)
 
@@ -201,8 +205,9 @@ def _load(args: argparse.Namespace, split: str, **kw: Any) -> Any:
 def _run(
     args: argparse.Namespace, model: Any, train_set: Any, val_set: Any, defaults: dict[str, Any], info: dict[str, Any]
 ) -> int:
-    import torch
+    import torch  # heavy: see the note at the imports
 
+    from dynfm.networks import model_folder
     from dynfm.training import checkpoint as ckpt
     from dynfm.training.trainer import dist_info, train
 
@@ -235,18 +240,19 @@ def _run(
         )
         if args.release:
             rel = Path(args.release)
-            meta = ckpt.read_config(out)
+            meta = model_folder.read_config(out)
             dtype = torch.bfloat16 if args.release_dtype == "bf16" else None
-            ckpt.save_model(rel, model.state_dict(), meta["model_config"], dtype=dtype, info=meta.get("info", {}))
+            info = meta.get("info", {})
+            model_folder.save_model(rel, model.state_dict(), meta["model_config"], dtype=dtype, info=info)
             for name in ("loss.csv", "loss.png", "train_result.json"):
                 if (out / name).is_file():
-                    ckpt.atomic_write_bytes(rel / name, (out / name).read_bytes())
+                    atomic_write_bytes(rel / name, (out / name).read_bytes())
             print(f"released {rel}")
     return 0
 
 
 def _setup(args: argparse.Namespace) -> None:
-    import torch
+    import torch  # heavy: see the note at the imports
 
     from dynfm.training.trainer import init_distributed_from_env
 
@@ -257,7 +263,8 @@ def _setup(args: argparse.Namespace) -> None:
 
 
 def run_pretrain(args: argparse.Namespace) -> int:
-    from dynfm.models.transformer import DynTransformer, preset
+    from dynfm.networks.model_folder import load_pretrained  # heavy: see the note at the imports
+    from dynfm.networks.transformer import DynTransformer, preset
 
     _setup(args)
     t0 = time.time()
@@ -266,8 +273,6 @@ def run_pretrain(args: argparse.Namespace) -> int:
     model = DynTransformer(preset(args.model))
     lineage: dict[str, Any] = {}
     if args.init_from:
-        from dynfm.models.foundation import load_pretrained
-
         init, meta = load_pretrained(args.init_from)
         if init.cfg.to_dict() == model.cfg.to_dict():
             model.load_state_dict(init.state_dict())
@@ -314,7 +319,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
 
 
 def run_finetune(args: argparse.Namespace) -> int:
-    from dynfm.models.foundation import load_pretrained
+    from dynfm.networks.model_folder import load_pretrained  # heavy: see the note at the imports
 
     _setup(args)
     model, meta = load_pretrained(args.checkpoint)

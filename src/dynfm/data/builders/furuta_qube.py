@@ -23,7 +23,8 @@ from dynfm.data.builders import register_builder
 from dynfm.data.builders.recordings import RecordingsBuilder
 from dynfm.data.registry import deep_merge
 
-# Quanser QUBE-Servo 2 courseware values (PAPER.md), stored in every window's params.
+# Quanser QUBE-Servo 2 courseware values (docs/paper.md, "Public facts used for the systems"),
+# stored in every window's params.
 QUBE_PARAMS: dict[str, Any] = {
     "Rm": 8.4, "kt": 0.042, "km": 0.042, "Mr": 0.095, "Lr": 0.085, "Mp": 0.024, "Lp": 0.129,
     "Jr": 0.095 * 0.085**2 / 12, "Jp": 0.024 * 0.129**2 / 12, "Dr": 0.0015, "Dp": 0.0005,

@@ -538,7 +538,8 @@ def _local_file(cfg: dict[str, Any], entry: dict[str, Any], ctx: BuildContext) -
     """The verified local copy of one run (upstream via ctx.fetch, import via its root)."""
     if "url" in entry:
         return ctx.fetch(entry["url"], entry["sha256"])
-    from dynfm.data.download import ChecksumError, sha256_file
+    from dynfm.data.download import ChecksumError
+    from dynfm.fileio import sha256_file
 
     root = Path((cfg.get("generator") or {})["root"]).expanduser()
     path = (root / entry["path"]).resolve()

@@ -7,7 +7,7 @@
    the builder alone and the whole ``build_dataset``. Target: ≤ 30 s.
 
 One core: the process is pinned to one CPU (where the OS allows) and BLAS to one thread.
-Usage: ``python benchmarks/bench_eval_datasets.py [--mirror DIR]``; a private ``DYNFM_HOME``
+Usage: ``python perf/bench_eval_datasets.py [--mirror DIR]``; a private ``DYNFM_HOME``
 under /tmp is used unless one is set.
 """
 

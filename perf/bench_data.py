@@ -12,7 +12,7 @@
    flipping the future inputs moves the true trajectory, relative to its variance) against
    ``rkhs-control``'s, and the peak memory of its full build (1,000,000 + 10,000 + 10,000).
 
-Usage: ``python benchmarks/bench_data.py [--skip-million] [--naive N] [--only rkhs-mech]``. Uses a
+Usage: ``python perf/bench_data.py [--skip-million] [--naive N] [--only rkhs-mech]``. Uses a
 private ``DYNFM_HOME`` under /tmp unless one is set.
 """
 

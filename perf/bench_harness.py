@@ -1,4 +1,4 @@
-"""Harness figures (a benchmark, not a timed test): run ``python benchmarks/bench_harness.py``.
+"""Harness figures (a benchmark, not a timed test): run ``python perf/bench_harness.py``.
 
 1. **Harness overhead per run, excluding fit**, for 2,000 test windows (target ≤ 0.2 s): a
    model whose ``fit`` and ``predict`` cost nothing, run through the real runner (a child

@@ -1,6 +1,6 @@
 """Model numbers of issue 4: parameter counts, batch-1 latency, training throughput.
 
-    .venv/bin/python benchmarks/bench_models.py [--compile] [--rounds 3]
+    .venv/bin/python perf/bench_models.py [--compile] [--rounds 3]
 
 * parameter count of each transformer preset;
 * batch-1 prediction latency (c = 32, m = 32, one forward pass) on ONE CPU thread, p50 and p99,
@@ -29,8 +29,9 @@ import torch
 import torch._inductor.config
 import torch.nn as nn
 
-from dynfm.models.transformer import PRESETS, DynTransformer, forecast
-from dynfm.training.trainer import TrainConfig, training_loss
+from dynfm.networks.transformer import PRESETS, DynTransformer, forecast
+from dynfm.training.config import TrainConfig
+from dynfm.training.step import training_loss
 
 
 def latency(model: nn.Module, n: int, fn=None) -> tuple[float, float]:
@@ -145,7 +146,7 @@ def latency_model(name: str) -> tuple[nn.Module, str]:
     """
     if name == "fm-3.4m":
         try:
-            from dynfm.models.foundation import load_pretrained
+            from dynfm.networks.model_folder import load_pretrained
 
             return load_pretrained()[0].eval(), "the shipped fm-pre checkpoint (baselines/fm-pre)"
         except FileNotFoundError:
@@ -208,7 +209,7 @@ def main() -> None:
         p50, p99 = latency(model, args.n)
         print(f"latency {name} batch-1 c=32 m=32, 1 thread, eager fp32: p50 {p50:.2f} ms  p99 {p99:.2f} ms")
         # What TransformerPredictor(jit_model=True) does: torch.jit.trace + freeze of the network.
-        from dynfm.models.foundation import SmallTransformer
+        from dynfm.models.small_transformer import SmallTransformer
 
         holder = SmallTransformer(jit_model=True)
         holder.model = model

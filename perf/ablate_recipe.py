@@ -1,6 +1,6 @@
 """Ablation of the transformer recipe on validation windows only (never test windows).
 
-    .venv/bin/python benchmarks/ablate_recipe.py [--size st|fm] [--steps 300] [--variants r1 steps ...]
+    .venv/bin/python perf/ablate_recipe.py [--size st|fm] [--steps 300] [--variants r1 steps ...]
         [--datasets cartpole-fixed-zero@v1 ...] [--fraction 0.02] [--n 500] [--threads 1] [--out FILE]
 
 Each variant changes one thing of the first recipe (``r1``), or all of them (``r2``); every variant
@@ -119,7 +119,8 @@ def main() -> None:
     import torch
 
     import dynfm
-    from dynfm.models.foundation import FMFinetuned, SmallTransformer
+    from dynfm.models.foundation import FMFinetuned
+    from dynfm.models.small_transformer import SmallTransformer
 
     torch.set_num_threads(args.threads)
     table = variants(args.steps, args.size)

@@ -1,6 +1,6 @@
 """Zero-shot sanity check of pretrained checkpoints on validation windows (never test windows).
 
-    .venv/bin/python benchmarks/bench_zero_shot.py [--models fm-pre fm-pre-control] [--n 1000]
+    .venv/bin/python perf/bench_zero_shot.py [--models fm-pre fm-pre-control] [--n 1000]
 
 Prints, per dataset with a validation split, the MSE (the paper's: mean over the horizon of the
 squared Euclidean error) of each model and of persistence on the first N validation windows,

@@ -1,6 +1,6 @@
 """The foundation transformer for dynamical systems, in one file (nanoGPT style).
 
-A decoder-only transformer after TimesFM, as the paper describes it (PAPER.md, "Model"):
+A decoder-only transformer after TimesFM, as the paper describes it (docs/paper.md, "What the paper specifies": model):
 
 * each step's ``(x, u)`` is padded to fixed maxima (``max_dx``, ``max_du``) with mask channels, so
   one set of weights serves systems of any size;
@@ -18,7 +18,8 @@ window with statistics of the *context* only, so nothing of the horizon leaks in
 Everything a caller needs is here: :class:`TransformerConfig`, the presets, :func:`build_features`
 (raw arrays -> token features, with per-window normalization), :class:`DynTransformer` and
 :func:`forecast` (features -> predicted future states, denormalized). Training lives in
-``dynfm.training``; the ``Predictor`` wrappers in ``dynfm.models.foundation``.
+``dynfm.training``; the ``Predictor`` wrappers in ``dynfm.models.transformer_predictor``, and the
+weights on disk in ``dynfm.networks.model_folder``.
 """
 
 from __future__ import annotations

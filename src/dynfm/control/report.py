@@ -1,0 +1,191 @@
+"""The closed-loop report: a Markdown table, cost vs open-loop MSE with its rank correlation, trajectories.
+
+Why a rank correlation (Spearman) and not a linear one: the question is whether ordering models by
+open-loop MSE orders them by closed-loop cost ("objective mismatch", Lambert et al., L4DC 2020),
+and both quantities span orders of magnitude. It is computed over the MPC rows that have both
+numbers (LQR has no model); with fewer than 3 such rows it is reported as not measured, never
+assumed. Each row is one record (model × fraction × repeat); the plot's points are those rows.
+
+Outputs (written atomically: temp file + rename): ``control.md``, ``cost_vs_mse.png``,
+``trajectories.png`` (episode 0 of one record per controller: the largest fraction, repeat 0).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynfm.fileio import atomic_write_bytes
+
+
+def _fmt(v: Any, spec: str = ".3g") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    return format(v, spec)
+
+
+def label(rec: dict[str, Any]) -> str:
+    """``model`` (LQR) or ``MPC(model)`` with its fraction for trained models."""
+    if rec["controller"] == "lqr":
+        return "LQR"
+    frac = float(rec.get("fraction", 0))
+    return f"MPC({rec['model']})" + (f" @{frac:.0%}" if frac > 0 else "")
+
+
+def rows(records: list[dict[str, Any]], protocol: str | None = None) -> list[dict[str, Any]]:
+    """The records of one protocol, best first (success rate down, then cost up)."""
+    out = [r for r in records if protocol is None or r.get("protocol") == protocol]
+    return sorted(out, key=lambda r: (-(r.get("success_rate") or 0.0), r.get("mean_cost") or math.inf, label(r)))
+
+
+def spearman(records: list[dict[str, Any]]) -> tuple[float | None, float | None, int]:
+    """``(ρ, p, n)`` between open-loop MSE and mean closed-loop cost over the MPC rows that have both."""
+    pts = cost_mse_points(records)
+    if len(pts) < 3:
+        return None, None, len(pts)
+    from scipy.stats import spearmanr
+
+    res = spearmanr([p[1] for p in pts], [p[2] for p in pts])
+    return float(res.statistic), float(res.pvalue), len(pts)
+
+
+def cost_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, float]]:
+    out = []
+    for r in records:
+        ol = r.get("open_loop") or {}
+        if r.get("status") == "ok" and r.get("controller") == "mpc" and isinstance(ol.get("mse"), (int, float)) \
+                and isinstance(r.get("mean_cost"), (int, float)):
+            out.append((label(r), float(ol["mse"]), float(r["mean_cost"])))
+    return out
+
+
+def markdown(records: list[dict[str, Any]], protocol: str | None = None) -> str:
+    """The closed-loop table (and the correlation line) as Markdown."""
+    rs = rows(records, protocol)
+    head = (
+        "| controller | kind | success | mean cost | median cost | violation steps | errored | "
+        "step p50 ms | step p99 ms | open-loop MSE (val) | open-loop MSE (leaderboard) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rs:
+        if r.get("status") != "ok":
+            why = str(r.get("error"))[:80]
+            lines.append(f"| {label(r)} | {r.get('kind')} | failed: {why} |" + "  |" * 8)
+            continue
+        ol = r.get("open_loop") or {}
+        lb = (ol.get("leaderboard") or {}).get("median_mse")
+        lines.append(
+            f"| {label(r)} | {r.get('kind')} | {r['success_rate']:.0%} ({r['n_episodes'] - r['failed_episodes']}/"
+            f"{r['n_episodes']}) | {_fmt(r.get('mean_cost'))} | {_fmt(r.get('median_cost'))} | "
+            f"{r.get('violation_steps')} | {r.get('errored_episodes', 0)} | {_fmt(r.get('latency_p50_ms'), '.2f')} | "
+            f"{_fmt(r.get('latency_p99_ms'), '.2f')} | {_fmt(ol.get('mse'))} | {_fmt(lb)} |"
+        )
+    rho, p, n = spearman(rs)
+    corr = (
+        f"Spearman rank correlation of open-loop MSE (val) and mean closed-loop cost over {n} MPC rows: "
+        f"ρ = {rho:.3f} (p = {p:.3g})." if rho is not None and not math.isnan(rho)
+        else f"Spearman rank correlation: not measured ({n} MPC rows with both numbers; it needs >= 3 and "
+        "some spread)."
+    )
+    proto = {r.get("protocol") for r in rs}
+    hosts = sorted({r.get("host", "") for r in rs})
+    return (
+        f"Closed-loop track, protocol {', '.join(sorted(map(str, proto)))}: balance on the nominal cart-pole; "
+        "cost = mean over the episode of xᵀQx + R u²; latency = wall time of one control step "
+        f"(threads as recorded) on {'; '.join(hosts)}.\n\n" + head + "\n".join(lines) + "\n\n" + corr + "\n"
+    )
+
+
+def _save_fig(fig: Any, path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_cost_vs_mse(records: list[dict[str, Any]], path: Path) -> bool:
+    """Closed-loop cost against open-loop MSE per MPC row (log-log), ρ in the title; False if nothing to plot."""
+    pts = cost_mse_points(records)
+    if not pts:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rho, p, n = spearman(records)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for lab, mse, cost in pts:
+        ax.scatter(max(mse, 1e-16), cost, s=30)
+        ax.annotate(lab, (max(mse, 1e-16), cost), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("open-loop MSE (validation windows, the same fit)")
+    ax.set_ylabel("mean closed-loop cost (balance)")
+    ax.set_title("cost vs MSE" + (f": Spearman ρ = {rho:.2f} over {n}" if rho is not None and not math.isnan(rho)
+                                  else f" ({n} points: ρ not measured)"))
+    ax.grid(True, which="both", alpha=0.3)
+    _save_fig(fig, path)
+    plt.close(fig)
+    return True
+
+
+def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
+    """Pole angle, cart position and force of episode 0, one line per controller."""
+    chosen: dict[str, dict[str, Any]] = {}
+    for r in records:
+        if r.get("status") != "ok" or not r.get("example"):
+            continue
+        key = r["model"]
+        cur = chosen.get(key)
+        if cur is None or (r["fraction"], -r["repeat"]) > (cur["fraction"], -cur["repeat"]):
+            chosen[key] = r
+    if not chosen:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for key in sorted(chosen):
+        r = chosen[key]
+        ex = r["example"]
+        x = np.asarray(ex["x"], dtype=float)
+        u = np.asarray(ex["u"], dtype=float)
+        t = np.arange(len(x)) * float(ex["dt"])
+        lab = label(r)
+        axes[0].plot(t, np.degrees(x[:, 2]), label=lab)
+        axes[1].plot(t, x[:, 0], label=lab)
+        axes[2].step(t[:-1], u, where="post", label=lab)
+    axes[0].axhline(12, color="k", lw=0.5, ls="--")
+    axes[0].axhline(-12, color="k", lw=0.5, ls="--")
+    axes[0].set_ylabel("pole angle (deg)")
+    axes[1].set_ylabel("cart position (m)")
+    axes[2].set_ylabel("force (N)")
+    axes[2].set_xlabel("time (s)")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].set_title("balance, episode 0 of each controller")
+    _save_fig(fig, path)
+    plt.close(fig)
+    return True
+
+
+def build_report(records: list[dict[str, Any]], out: Path, protocol: str | None = None) -> dict[str, Any]:
+    """Write the three outputs under ``out``; returns what was written and the correlation."""
+    rs = rows(records, protocol)
+    md = markdown(rs)
+    out = Path(out)
+    atomic_write_bytes(out / "control.md", md.encode())
+    wrote = [str(out / "control.md")]
+    if plot_cost_vs_mse(rs, out / "cost_vs_mse.png"):
+        wrote.append(str(out / "cost_vs_mse.png"))
+    if plot_trajectories(rs, out / "trajectories.png"):
+        wrote.append(str(out / "trajectories.png"))
+    rho, p, n = spearman(rs)
+    return {"markdown": md, "files": wrote, "spearman": rho, "p": p, "n": n}

@@ -1,0 +1,328 @@
+"""The closed-loop track: one model × fraction × repeat → one record in ``<results>/<model>/control.jsonl``.
+
+What a run does, and why:
+
+1. **The controller.** ``--model lqr`` is the LQR reference (`dynfm.control.lqr`); ``--model
+   oracle`` is MPC with the true plant as its model (`dynfm.control.oracle`); any other spec — a
+   built-in name, ``file.py:Class``, ``pkg.mod:Class`` — is resolved by the harness
+   (`dynfm.harness.resolve_model`, the same resolver as ``dynfm bench run``), built with the
+   protocol's budget, and planned with by the same MPPI code (`dynfm.control.mpc`).
+2. **The trained model per fraction.** A model that trains is fitted on the manifest's training
+   subset ``(fraction, repeat)`` of the protocol's dataset with seed ``seed + repeat`` and the
+   validation split — the data the open-loop benchmark uses, so the force means the same newtons.
+   Zero-shot models and references run at fraction 0.
+3. **Open-loop MSE.** The same fitted model, scored on the first ``open_loop.max_windows`` windows
+   of the ``open_loop.split`` split (validation by default) with `dynfm.harness.score` — so the
+   correlation pairs one fit's open-loop error with *that* fit's closed-loop cost. The committed
+   open-loop leaderboard's median MSE for the same model, dataset and fraction is added where it
+   exists (``open_loop.leaderboard``), read from ``results.jsonl`` files as data.
+4. **Episodes.** ``episodes`` initial states from the protocol's seed (the same for every
+   controller), each run by `dynfm.control.episode.run_episode`; the control-step latency is the
+   wall time of every ``act`` call, on ``threads`` torch threads.
+
+A fit that fails is a ``failed`` record with the reason; a model that fails mid-episode fails
+that episode only. Records already present (same protocol, model, task, fraction, repeat) are
+skipped, and a record of another protocol hash under the same name is an error, as in the
+open-loop harness. The field layout is docs/control.md; `dynfm.control.records` validates it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynfm.control.episode import Controller, EpisodeResult, run_episode
+from dynfm.control.protocol import ControlProtocol
+from dynfm.version import __version__
+
+CONTROL_FILE = "control.jsonl"
+REFERENCE_CONTROLLERS = ("lqr", "oracle")
+
+
+def host() -> str:
+    """CPU model × logical cores (and the GPU if torch has one initialized): where the latency was measured."""
+    name = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name or platform.processor() or platform.machine()} x{os.cpu_count()}"
+
+
+def _load(spec: str, split: str, **kw: Any) -> Any:
+    from dynfm.data.api import load_dataset
+
+    return load_dataset(spec, split=split, progress=False, **kw)
+
+
+def dataset_sha256(ts: Any, spec: str, preset: str | None) -> str | None:
+    """sha256 of the manifest the data came from (the loader records it), else of the published one."""
+    sha = (getattr(ts, "meta", {}) or {}).get("manifest_sha256")
+    if sha:
+        return str(sha)
+    try:
+        from dynfm.data import registry
+
+        path = registry.resolve(spec).published_manifest_for(preset)
+        return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
+    except (KeyError, ValueError, FileNotFoundError):
+        return None
+
+
+@dataclass
+class Built:
+    """A controller ready for episodes, with what the record says about its model."""
+
+    controller: Controller
+    model_name: str
+    kind: str
+    predictor: Any | None
+    zero_shot: bool
+    spec: str
+
+
+def build_controller(spec: str, protocol: ControlProtocol) -> Built:
+    """``lqr`` / ``oracle`` / a model spec → an unfitted `Built` (the model is fitted by `run_control`)."""
+    from dynfm.control.lqr import LQRController
+    from dynfm.control.mpc import MPPIController
+    from dynfm.control.oracle import SimulatorPredictor
+
+    task = protocol.task
+    if spec == "lqr":
+        return Built(LQRController(task), "lqr", "reference", None, True, "lqr")
+    if spec == "oracle":
+        model = SimulatorPredictor(task)
+        ctl = MPPIController(model, task, protocol.mpc, c=protocol.c, m=protocol.m, model_name="oracle")
+        return Built(ctl, "oracle", "reference", model, True, "oracle (dynfm.control.oracle.SimulatorPredictor)")
+    from dynfm.harness import resolve_model
+
+    ms = resolve_model(spec)
+    opts = ms.budget(protocol, ms.name)  # type: ignore[arg-type] - reads .budget() and .path only
+    model = ms.build(opts)
+    ctl = MPPIController(model, task, protocol.mpc, c=protocol.c, m=protocol.m, model_name=ms.name)
+    return Built(ctl, ms.name, ms.kind, model, ms.zero_shot(ms.kind), ms.spec)
+
+
+def open_loop_mse(
+    model: Any, protocol: ControlProtocol, data: Any, *, oracle: bool = False
+) -> dict[str, Any]:
+    """The fitted model's open-loop MSE on the protocol's first windows of ``data`` (batches of 256)."""
+    from dynfm.harness import score
+
+    n = min(len(data), protocol.open_loop_windows)
+    xc, uc, uf, xf = (a[:n] for a in data.windows(protocol.c, protocol.m))
+    preds = []
+    for s in range(0, n, 256):
+        e = min(n, s + 256)
+        if oracle:
+            from dynfm.models import get
+
+            preds.append(get("oracle").predict(xc[s:e], uc[s:e], uf[s:e], params=list(data.params[s:e])))
+        else:
+            preds.append(model.predict(xc[s:e].copy(), uc[s:e].copy(), uf[s:e].copy()))
+    pred = np.concatenate(preds)
+    stats = getattr(data, "stats", None) or {}
+    x_std = stats.get("x_std") or np.asarray(data.x, dtype=np.float64).reshape(-1, data.d_x).std(0).tolist()
+    sc = score(pred, xf, x_std)
+    return {
+        "source": f"{protocol.open_loop_split} windows, this fit" + (" (dynfm's per-window oracle)" if oracle else ""),
+        "split": protocol.open_loop_split,
+        "n_windows": int(n),
+        "mse": float(sc["mse"]),
+        "nmse": float(sc["nmse"]),
+    }
+
+
+def leaderboard_mse(results_dir: Path, model: str, dataset: str, preset: str | None, fraction: float) -> Any:
+    """Median committed open-loop MSE of ``model`` on ``dataset`` at ``fraction`` (protocol quick), or None."""
+    path = results_dir / model / "results.jsonl"
+    if preset or not path.exists():
+        return None
+    vals = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if (r.get("protocol") == "quick" and r.get("dataset") == dataset and not r.get("preset")
+                and r.get("status") == "ok" and abs(float(r.get("fraction", -1)) - fraction) < 1e-9
+                and isinstance(r.get("mse"), (int, float))):
+            vals.append(float(r["mse"]))
+    if not vals:
+        return None
+    return {"protocol": "quick", "median_mse": float(np.median(vals)), "n_runs": len(vals)}
+
+
+def _set_threads(n: int) -> None:
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(n)
+
+
+def _round(a: np.ndarray, digits: int = 5) -> list:
+    return np.vectorize(lambda v: float(f"{v:.{digits}g}"), otypes=[float])(np.asarray(a, dtype=np.float64)).tolist()
+
+
+def summarize(eps: list[EpisodeResult]) -> dict[str, Any]:
+    """Success rate, mean quadratic cost, violations and latency percentiles over a run's episodes."""
+    costs = [e.cost for e in eps if e.cost is not None]
+    lat = np.concatenate([e.latency_s for e in eps if e.latency_s] or [np.zeros(0)])
+    return {
+        "n_episodes": len(eps),
+        "success_rate": float(np.mean([e.success for e in eps])) if eps else 0.0,
+        "mean_cost": float(np.mean(costs)) if costs else None,
+        "median_cost": float(np.median(costs)) if costs else None,
+        "violation_steps": int(sum(e.violations for e in eps)),
+        "episodes_with_violation": int(sum(e.violations > 0 for e in eps)),
+        "failed_episodes": int(sum(not e.success for e in eps)),
+        "errored_episodes": int(sum(e.cost is None for e in eps)),
+        "latency_p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
+        "latency_p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,
+        "control_steps": int(lat.size),
+    }
+
+
+def run_key(rec: dict[str, Any]) -> tuple:
+    return (rec.get("protocol"), rec.get("model"), rec.get("task"), round(float(rec.get("fraction", -1)), 6),
+            rec.get("repeat"))
+
+
+def run_control(
+    spec: str,
+    protocol: ControlProtocol,
+    *,
+    fraction: float | None = None,
+    results_dir: str | Path = "leaderboard/results",
+    loader: Callable[..., Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+    build: Callable[[str, ControlProtocol], Built] = build_controller,
+) -> list[dict[str, Any]]:
+    """Run (or resume) one model's control cells; returns the records written by this call."""
+    from dynfm.harness import ResultsFile
+
+    say = progress or (lambda s: None)
+    load = loader or _load
+    results_dir = Path(results_dir)
+    built = build(spec, protocol)
+    if fraction is not None and not built.zero_shot and fraction not in protocol.fractions:
+        raise ValueError(
+            f"{protocol.path}: field 'training.fractions': --fraction {fraction:g} is not one of "
+            f"{[f'{f:g}' for f in protocol.fractions]}"
+        )
+    if built.zero_shot:
+        cells = [(0.0, 0)]
+    else:
+        fr = [fraction] if fraction is not None else list(protocol.fractions)
+        cells = [(f, r) for f in fr for r in range(protocol.repeats)]
+    folder = results_dir / built.model_name
+    folder.mkdir(parents=True, exist_ok=True)
+    rf = ResultsFile(folder / CONTROL_FILE)
+    rf.repair()
+    old = rf.read()
+    for i, r in enumerate(old, 1):
+        if r.get("protocol") == protocol.name and r.get("protocol_sha256") != protocol.sha256:
+            raise ValueError(
+                f"{rf.path}: line {i} was run under control protocol {protocol.name} with hash "
+                f"{r.get('protocol_sha256')}, but {protocol.path} now hashes to {protocol.sha256}; move the old "
+                "records away or use another --results-dir"
+            )
+    done = {run_key(r) for r in old}
+    pre = {"preset": protocol.preset} if protocol.preset else {}
+    eval_split = load(protocol.dataset, protocol.open_loop_split, **pre)
+    ds_sha = dataset_sha256(eval_split, protocol.dataset, protocol.preset)
+    x0s = protocol.task.initial_states(protocol.seed, protocol.episodes)
+    written = []
+    for f, r in cells:
+        key = (protocol.name, built.model_name, protocol.task.name, round(f, 6), r)
+        if key in done:
+            say(f"{built.model_name} f={f:g} r={r}: already recorded, skipped")
+            continue
+        if r > 0 or f != cells[0][0]:
+            built = build(spec, protocol)  # a fresh model per cell: no fit leaks into the next
+        rec = _base_record(built, protocol, f, r, ds_sha)
+        seed = protocol.seed + r
+        try:
+            t0 = time.perf_counter()
+            if built.predictor is not None and not built.zero_shot:
+                train = load(protocol.dataset, "train", fraction=f, repeat=r, **pre)
+                val = load(protocol.dataset, "val", **pre)
+                say(f"{built.model_name} f={f:g} r={r}: fitting on {len(train)} trajectories")
+                np.random.seed(seed % 2**32)
+                built.predictor.fit(train, val, seed=seed)
+            rec["fit_seconds"] = round(time.perf_counter() - t0, 4)
+            n_params = getattr(built.predictor, "n_params", None)
+            rec["n_params"] = int(n_params) if isinstance(n_params, (int, np.integer)) else None
+            ck = getattr(built.predictor, "checkpoint_sha256", None)
+            if isinstance(ck, str) and ck:
+                rec["checkpoint_sha256"] = ck
+            _set_threads(protocol.threads)
+            if built.predictor is not None:
+                ol = open_loop_mse(built.predictor, protocol, eval_split, oracle=built.model_name == "oracle")
+                ol["leaderboard"] = leaderboard_mse(results_dir, built.model_name, protocol.dataset, protocol.preset, f)
+                rec["open_loop"] = ol
+        except Exception as exc:  # noqa: BLE001 - the cell fails, the track goes on
+            rec.update(status="failed", error=f"fit: {type(exc).__name__}: {exc}"[:2000])
+            rf.append(rec)
+            written.append(rec)
+            say(f"{built.model_name} f={f:g} r={r}: failed: {rec['error']}")
+            continue
+        rec["controller_settings"] = built.controller.settings()
+        eps = []
+        for i, x0 in enumerate(x0s):
+            e = run_episode(built.controller, protocol.task, x0, c=protocol.c, index=i,
+                            seed=protocol.seed * 100_003 + i, keep_trajectory=i == 0)
+            eps.append(e)
+            say(f"{built.model_name} f={f:g} r={r}: episode {i}: {'ok' if e.success else e.reason}")
+        rec.update(summarize(eps))
+        rec["episodes"] = [e.to_record() for e in eps]
+        ex = eps[0]
+        if ex.x is not None and ex.u is not None:
+            rec["example"] = {"episode": 0, "dt": protocol.task.dt, "x": _round(ex.x), "u": _round(ex.u)}
+        rec["finished_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        rf.append(rec)
+        written.append(rec)
+    return written
+
+
+def _base_record(built: Built, protocol: ControlProtocol, fraction: float, repeat: int, ds_sha: Any) -> dict[str, Any]:
+    return {
+        "track": "control",
+        "model": built.model_name,
+        "model_spec": built.spec,
+        "kind": built.kind,
+        "controller": built.controller.kind,
+        "task": protocol.task.name,
+        "protocol": protocol.name,
+        "protocol_sha256": protocol.sha256,
+        "dataset": protocol.dataset,
+        "preset": protocol.preset,
+        "dataset_sha256": ds_sha,
+        "fraction": float(fraction),
+        "repeat": int(repeat),
+        "seed": int(protocol.seed + repeat),
+        "episode_seed": int(protocol.seed),
+        "c": protocol.c,
+        "m": protocol.m,
+        "threads": protocol.threads,
+        "fit_seconds": None,
+        "n_params": None,
+        "open_loop": None,
+        "status": "ok",
+        "error": None,
+        "dynfm_version": __version__,
+        "host": host(),
+    }

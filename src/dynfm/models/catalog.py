@@ -1,0 +1,101 @@
+"""The catalog of built-in models: one list of names, everything else read from the classes.
+
+`BUILTINS` maps each ``--model`` name to the module and class that implement it; the class
+itself says the rest (`dynfm.models.base.BuiltinModel`): its ``kind``, ``pretraining_data``,
+``release`` folder, whether ``make publish`` runs it, and how many optimizer steps a fit plans.
+The registry (``dynfm.models.get``), the harness (`dynfm.harness.model_spec`), ``dynfm bench
+plan``, and — through tests — the Makefile, ``baselines/*/config.yaml`` and the docs all read
+this catalog, so a new built-in is one line here and one class.
+
+Classes are imported on first use (`builtin_class`), so that ``get("persistence")`` or listing the
+names does not import torch; `entry` and `entries` import the classes they describe.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+
+# name -> (module, class): the one list of built-in models, in the order the docs list them
+BUILTINS: dict[str, tuple[str, str]] = {
+    "lr": ("dynfm.models.linear", "LinearRegression"),
+    "fnn": ("dynfm.models.fnn", "FNN"),
+    "lr-paper": ("dynfm.models.linear", "LinearRegressionPaper"),
+    "fnn-paper": ("dynfm.models.fnn", "FNNPaper"),
+    "st": ("dynfm.models.small_transformer", "SmallTransformer"),
+    "fm-pre": ("dynfm.models.foundation", "FMPretrained"),
+    "fm-ft": ("dynfm.models.foundation", "FMFinetuned"),
+    "fm-pre-control": ("dynfm.models.foundation", "FMPretrainedControl"),
+    "fm-ft-control": ("dynfm.models.foundation", "FMFinetunedControl"),
+    "fm-pre-mech": ("dynfm.models.foundation", "FMPretrainedMech"),
+    "fm-ft-mech": ("dynfm.models.foundation", "FMFinetunedMech"),
+    "persistence": ("dynfm.models.reference", "Persistence"),
+    "parrot": ("dynfm.models.reference", "Parrot"),
+    "oracle": ("dynfm.models.reference", "Oracle"),
+}
+# the checkout's baselines/ folder: a card (and config) per built-in, released weights per release
+BASELINES = Path(__file__).resolve().parents[3] / "baselines"
+
+
+def names() -> list[str]:
+    """The built-in names, in catalog order."""
+    return list(BUILTINS)
+
+
+def builtin_class(name: str) -> type:
+    """The class of a built-in (imports its module: torch for the transformer models)."""
+    if name not in BUILTINS:
+        raise KeyError(f"unknown model {name!r}; built-in models: {', '.join(BUILTINS)}")
+    mod, cls = BUILTINS[name]
+    return getattr(importlib.import_module(mod), cls)
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One built-in as its class describes it."""
+
+    name: str
+    cls: type
+    kind: str
+    pretraining_data: tuple[str, ...] | None
+    release: str | None
+    published: bool
+
+    @property
+    def release_folder(self) -> Path | None:
+        """``baselines/<release>/``, where its released weights are published (``None``: it has none)."""
+        return None if self.release is None else BASELINES / self.release
+
+    @property
+    def trains_by_steps(self) -> bool:
+        """Whether a fit runs optimizer steps that ``dynfm bench plan`` counts and times."""
+        return self.cls.planned_fit_steps(1, {}, traj_len=64) is not None
+
+    def planned_fit_steps(self, n_train: int, budget: dict, *, traj_len: int | None = None) -> int | None:
+        """Optimizer steps of one fit on ``n_train`` trajectories under ``budget`` (upper bound)."""
+        return self.cls.planned_fit_steps(n_train, budget, traj_len=traj_len)
+
+
+def entry(name: str) -> Entry:
+    """The catalog entry of a built-in (imports its class)."""
+    cls = builtin_class(name)
+    pre = getattr(cls, "pretraining_data", None)
+    return Entry(
+        name=name,
+        cls=cls,
+        kind=str(cls.kind),
+        pretraining_data=tuple(pre) if pre else None,
+        release=getattr(cls, "release", None),
+        published=bool(getattr(cls, "published", False)),
+    )
+
+
+def entries() -> list[Entry]:
+    """Every built-in's entry, in catalog order (imports every class, torch included)."""
+    return [entry(n) for n in BUILTINS]
+
+
+def published() -> list[str]:
+    """The built-ins ``make publish`` runs onto the committed leaderboard."""
+    return [e.name for e in entries() if e.published]

@@ -1,0 +1,71 @@
+"""Control protocols: the shipped ones load, every field is checked, the hash pins the resolved task."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dynfm.control.protocol import builtin_control_protocols, load_control_protocol, parse_control_protocol
+from dynfm.control.tasks import ControlConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_shipped_protocols_load_and_keep_out_of_the_open_loop_folder() -> None:
+    assert {"control", "control-smoke"} <= set(builtin_control_protocols())
+    full = load_control_protocol("control")
+    smoke = load_control_protocol("control-smoke")
+    assert full.dataset == "cartpole-random-pink@v1" and full.preset is None and full.episodes >= 20
+    assert smoke.preset == "small" and smoke.mpc.horizon <= smoke.m
+    assert full.task.params["m_cart"] == 1.25 and full.task.force_max == 10.0
+    assert not (REPO / "benchmark" / "control.yaml").exists()  # benchmark/*.yaml are open-loop protocols
+
+
+def _raw() -> dict:
+    return yaml.safe_load((REPO / "benchmark" / "control" / "control-smoke.yaml").read_text())
+
+
+def test_hash_changes_with_a_setting_but_not_with_comments() -> None:
+    a = parse_control_protocol(_raw(), "a.yaml")
+    b = parse_control_protocol(_raw(), "b.yaml")
+    raw = _raw()
+    raw["mpc"]["samples"] = 65
+    assert a.sha256 == b.sha256 != parse_control_protocol(raw, "c.yaml").sha256
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "field"),
+    [
+        (("mpc", "horizon"), 40, "mpc.horizon"),
+        (("mpc", "samples"), 0, "mpc.samples"),
+        (("task", "cost", "q"), [1, 1, -10, 1], "task.cost.q[2]"),
+        (("episodes",), 0, "episodes"),
+        (("dataset", "id"), "cartpole-random-pink", "dataset.id"),
+        (("training", "fractions"), [0.0], "training.fractions"),
+        (("open_loop", "split"), "train", "open_loop.split"),
+        (("m",), 40, "m"),
+    ],
+)
+def test_bad_fields_are_named(path: tuple, value: object, field: str) -> None:
+    raw = _raw()
+    d = raw
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+    with pytest.raises(ControlConfigError, match=re.escape(f"x.yaml: field '{field}'")):
+        parse_control_protocol(raw, "x.yaml")
+
+
+def test_unknown_dataset_is_named() -> None:
+    raw = _raw()
+    raw["dataset"] = {"id": "no-such-set@v1"}
+    with pytest.raises(ControlConfigError, match=r"field 'dataset.id'.*no-such-set"):
+        parse_control_protocol(raw, "x.yaml")
+
+
+def test_missing_protocol_lists_the_known_ones() -> None:
+    with pytest.raises(FileNotFoundError, match="control-smoke"):
+        load_control_protocol("nope")

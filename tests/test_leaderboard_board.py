@@ -1,0 +1,316 @@
+"""A board a reader can trust: built elsewhere without touching the checkout, plots that show the
+compared models, a page that renders its prose, tables from the runs' DataFrame, transfer columns.
+
+The plots are checked on the matplotlib figures themselves (axis limits, legend texts and where the
+legend lies, line colours), captured as they are saved; docs/submitting.md and the browser test
+cover the rest of what a reader sees.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from dynfm.cli import main
+from dynfm.harness import load_results
+from dynfm.leaderboard import cli as lb_cli
+from dynfm.leaderboard import front_page, html, plots, tables
+from dynfm.leaderboard.cli import build_leaderboard, default_out, portable
+from dynfm.leaderboard.tables import Entry
+from test_harness_toys import make_results, toy_sha
+from test_harness_transfer import USER_MODEL, home, import_rig, write_rig  # noqa: F401 - home is a fixture
+
+REPO = Path(__file__).resolve().parents[1]
+ABSOLUTE = re.compile(r"(?<![\w.~$-])/(tmp|home|root|work|Users|var|private)/")
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    root = tmp_path_factory.mktemp("toy")
+    bench, results = make_results(root)
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DYNFM_BENCHMARK", str(bench))
+    yield root, results
+    mp.undo()
+
+
+def _tree(folder: Path) -> dict[str, tuple[int, int]]:
+    files = (p for p in folder.rglob("*") if p.is_file())
+    return {str(p.relative_to(folder)): (p.stat().st_mtime_ns, p.stat().st_size) for p in files}
+
+
+# ----------------------------------------------------------------------------- a board built elsewhere
+def test_default_out_is_beside_the_results_never_the_committed_board() -> None:
+    assert default_out("leaderboard/results") == Path("leaderboard")
+    assert default_out("my-results") == Path("my-results-board")
+    assert default_out("runs/x/results/") == Path("runs/x/results-board")
+    assert default_out("/data/lab/results") == Path("/data/lab/results-board")
+
+
+def test_portable_makes_every_path_relative(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "cache"))
+    res = tmp_path / "lab" / "results"
+    text = (
+        f"{res}/lr/results.jsonl: line 3: field 'dataset_sha256': the published manifest "
+        f"({REPO}/datasets/x/v1/manifest.json) differs from {tmp_path}/cache/definitions/y/v1/manifest.json; "
+        "see /opt/other/place/protocol.yaml; units m/s stay"
+    )
+    out = portable(text, res)
+    assert out.startswith("lr/results.jsonl: line 3")
+    assert "(datasets/x/v1/manifest.json)" in out and "$DYNFM_HOME/definitions/y/v1/manifest.json" in out
+    assert "…/protocol.yaml" in out and "m/s stay" in out
+    assert str(tmp_path) not in out and "/opt/" not in out
+
+
+def test_build_elsewhere_writes_beside_the_results_and_names_its_source(
+    toy: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    _, results = toy
+    user = tmp_path / "user"
+    mine = user / "my-results"
+    shutil.copytree(results, mine)
+    # one refused cell, so that a reason (with its path) goes on the board
+    path = mine / "st" / "results.jsonl"
+    recs = [json.loads(x) for x in path.read_text().splitlines()]
+    recs[0]["dataset_sha256"] = "e" * 64
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    monkeypatch.chdir(user)
+    monkeypatch.setattr(lb_cli, "validate_folder", _with_toy_sha(lb_cli.validate_folder))
+    committed = _tree(REPO / "leaderboard")
+    assert main(["leaderboard", "build", "--results-dir", str(mine), "--no-plots"]) == 0  # absolute, no --out
+    assert "my-results-board: leaderboard of" in capsys.readouterr().out
+    board = user / "my-results-board"
+    assert {"README.md", "index.html", "leaderboard.csv"} <= {p.name for p in board.iterdir()}
+    assert _tree(REPO / "leaderboard") == committed, "a board of other results touched the committed leaderboard/"
+    readme = (board / "README.md").read_text()
+    assert "from [`../my-results/*/results.jsonl`](../my-results/)" in readme
+    assert "leaderboard/results" not in readme
+    assert "../docs/submitting.md" not in readme and "`docs/submitting.md` of dynfm" in readme
+    assert "| st | toy | st/results.jsonl: line 1" in readme  # relative to the results folder
+    for f in board.rglob("*"):
+        if f.suffix in (".md", ".html", ".csv"):
+            text = f.read_text()
+            assert str(tmp_path) not in text and not ABSOLUTE.search(text), f"{f.name} holds an absolute path"
+    for link in re.findall(r"\]\(([^)#]+)\)", readme):  # every link of the page is there
+        assert (board / link).exists(), f"README.md links {link}, which is not there"
+
+
+def _with_toy_sha(validate: Any) -> Any:
+    def run(folder: Any, **kw: Any) -> Any:
+        kw["current_sha"] = kw.get("current_sha") or toy_sha
+        return validate(folder, **kw)
+
+    return run
+
+
+def test_the_submitting_guide_is_linked_where_it_lies_beside_the_board(toy: tuple[Path, Path], tmp_path: Path) -> None:
+    _, results = toy
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "submitting.md").write_text("# how to submit\n")
+    build_leaderboard(results, tmp_path / "board", current_sha=toy_sha, make_plots=False)
+    assert "[docs/submitting.md](../docs/submitting.md)" in (tmp_path / "board" / "README.md").read_text()
+
+
+# ----------------------------------------------------------------------------- tables from the DataFrame
+def test_the_tables_are_computed_from_the_load_results_frame(toy: tuple[Path, Path], tmp_path: Path) -> None:
+    _, results = toy
+    res = build_leaderboard(results, tmp_path / "lb", current_sha=toy_sha, make_plots=False)
+    kinds = {r.submission.name: (r.submission.kind, bool(r.submission.trained_on_eval_data)) for r in res.used}
+    df = load_results(results)
+    assert len(df) == sum(len(r.records) for r in res.used)
+    assert tables.aggregate(df, kinds) == res.entries
+    # the same numbers pandas gives on its own, per (dataset, model, fraction)
+    ok = df[df["status"] == "ok"].assign(fraction=lambda d: d["fraction"].astype(float))
+    med = ok.groupby(["dataset", "model", "fraction"])["mse"].median()
+    for e in res.entries:
+        if e.median is not None:
+            assert e.median == pytest.approx(med[(e.dataset, e.model, e.fraction)], rel=1e-12)
+
+
+def test_the_committed_board_reproduces_from_the_committed_results(tmp_path: Path) -> None:
+    res = build_leaderboard(REPO / "leaderboard" / "results", tmp_path / "lb", make_plots=False)
+    assert not res.refused and not res.partial
+    assert (tmp_path / "lb" / "leaderboard.csv").read_bytes() == (REPO / "leaderboard" / "leaderboard.csv").read_bytes()
+    mine = (tmp_path / "lb" / "README.md").read_text().split("\n## Protocol", 1)[1]
+    committed = (REPO / "leaderboard" / "README.md").read_text().split("\n## Protocol", 1)[1]
+    def text(md: str) -> list[str]:  # without the plots (not drawn here) and blank lines
+        return [ln for ln in md.splitlines() if ln and not ln.startswith("![")]
+
+    assert text(mine) == text(committed)
+
+
+def test_models_without_an_ok_run_get_no_row(toy: tuple[Path, Path], tmp_path: Path) -> None:
+    _, results = toy
+    build_leaderboard(results, tmp_path / "lb", current_sha=toy_sha, make_plots=False)
+    section = (tmp_path / "lb" / "README.md").read_text().split("### toy-b@v1", 1)[1].split("\n### ", 1)[0]
+    assert "| oracle |" not in section  # the oracle does not apply to toy-b: 0 runs, no row
+    assert "no row: `oracle`" in section
+    csv_rows = (tmp_path / "lb" / "leaderboard.csv").read_text().splitlines()
+    assert any(",toy-b@v1,,oracle," in row for row in csv_rows)  # the long table keeps every entry
+
+
+# ----------------------------------------------------------------------------- the page
+def test_the_page_renders_its_markdown(toy: tuple[Path, Path], tmp_path: Path) -> None:
+    _, results = toy
+    build_leaderboard(results, tmp_path / "lb", current_sha=toy_sha, make_plots=False)
+    page = (tmp_path / "lb" / "index.html").read_text()
+    intro = page.split("<h1>", 1)[1].split("<h2>", 1)[0]
+    assert "`" not in intro and "**" not in intro and "*vs lr*" not in intro
+    assert "<code>reference</code>" in intro and "<em>vs lr</em>" in intro and "<strong>median</strong>" in intro
+    assert "<code>lr</code>" in page.split("Win rate:", 1)[1].split("</p>", 1)[0]  # the note under the ranking
+
+
+def test_inline_markdown_escapes_first() -> None:
+    assert html.inline_md("<b>`a*b*`</b> *x* **y** [z](../q.md)") == (
+        '&lt;b&gt;<code>a*b*</code>&lt;/b&gt; <em>x</em> <strong>y</strong> <a href="../q.md">z</a>'
+    )
+    assert html.inline_md("2*3*4 and 5 * 6") == "2*3*4 and 5 * 6"
+
+
+# ----------------------------------------------------------------------------- plots
+BUILTINS = ["fm-ft", "fm-ft-control", "fm-ft-mech", "fm-pre", "fm-pre-control", "fm-pre-mech", "fnn", "fnn-paper",
+            "lr", "lr-paper", "st", "persistence", "parrot", "oracle"]
+
+
+def test_every_model_of_a_board_has_its_own_colour() -> None:
+    pal = plots.palette([*BUILTINS, "mine", "yours", "last-value"])
+    assert len(set(pal.values())) == len(pal)
+    assert plots.palette(["lr", "oracle"]) == {"lr": pal["lr"], "oracle": pal["oracle"]}  # stable across plots
+    assert plots.label("fm-pre") == "fm-pre" and plots.label("lr") == "lr"
+
+
+@pytest.fixture
+def figures(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The figures the plot functions save, kept open for inspection."""
+    saved: list[Any] = []
+
+    def keep(fig: Any, path: str | Path) -> Path:
+        fig.canvas.draw()
+        saved.append(fig)
+        return Path(path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return saved
+
+
+def _e(model: str, f: float, med: float, lo: float, hi: float, kind: str = "from-scratch", n: int = 3) -> Entry:
+    return Entry(protocol="quick", dataset="cartpole-fixed-zero@v1", model=model, kind=kind, fraction=f, n=n, n_na=0,
+                 median=med, min=lo, max=hi, per_step_median=[med * (1 + k / 10) for k in range(8)])
+
+
+ENTRIES = [
+    _e("oracle", 0.0, 8e-15, 8e-15, 8e-15, "reference", 1),
+    _e("fm-pre", 0.0, 1.9, 1.9, 1.9, "zero-shot", 1),
+    _e("fnn", 0.02, 0.005, 0.003, 0.009),
+    _e("lr", 0.02, 0.15, 0.13, 0.17),
+    _e("fm-ft", 0.02, 0.25, 0.23, 0.25, "fine-tuned"),
+]
+
+
+def _legend_outside(fig: Any, legend: Any) -> None:
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        if ax.get_visible() and ax.axison:
+            assert box.x0 >= ax.get_window_extent().x1 - 1, "the legend overlaps an axes"
+
+
+def test_mse_range_axis_from_the_compared_models_oracle_as_a_floor(figures: list[Any], tmp_path: Path) -> None:
+    plots.mse_range_plot(ENTRIES, "quick", "cartpole-fixed-zero@v1", tmp_path / "x.png", repeats=5)
+    (fig,) = figures
+    ax = fig.axes[0]
+    lo, hi = ax.get_ylim()
+    assert 1e-4 < lo < 0.003 and 1.9 < hi < 100  # the oracle's 8e-15 does not stretch the axis
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert texts[:4] == ["fm-ft", "fm-pre", "fnn", "lr"] and texts[4].startswith("oracle (8e-15, below the axis")
+    title = ax.get_title()
+    assert "cartpole-fixed-zero@v1" in title and "protocol quick" in title and "5 repeats" in title
+    _legend_outside(fig, ax.get_legend())
+    floor = [ln for ln in ax.get_lines() if ln.get_marker() == "v"]
+    assert floor and all(lo <= ln.get_ydata()[0] <= hi for ln in floor)  # the marker is on the axis
+
+
+def test_error_per_step_axis_and_legend(figures: list[Any], tmp_path: Path) -> None:
+    plots.error_per_step_plot(ENTRIES, "quick", "cartpole-fixed-zero@v1", tmp_path / "x.png", repeats=5)
+    (fig,) = figures
+    ax = fig.axes[0]
+    assert ax.get_ylim()[0] > 1e-4
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert [t.split(" ")[0] for t in texts] == ["fm-ft", "fm-pre", "fnn", "lr", "oracle"]
+    assert "below the axis" in texts[-1]
+    assert "protocol quick" in ax.get_title() and "5 repeats" in ax.get_title()
+    colours = {ln.get_label().split(" ")[0]: ln.get_color() for ln in ax.get_lines() if ln.get_marker() != "v"}
+    assert len(set(colours.values())) == len(colours) == 4
+    _legend_outside(fig, ax.get_legend())
+
+
+def test_trajectory_legend_is_outside_every_panel(figures: list[Any], tmp_path: Path) -> None:
+    window = {"window": 0, "x_ctx": [[0.0, 1.0]] * 4, "x_true": [[0.1, 1.1]] * 3}
+    recs = [
+        {"dataset": "d@v1", "preset": None, "status": "ok", "model": m, "fraction": f,
+         "example": {**window, "x_pred": [[0.1 * k, 1.0]] * 3}}
+        for k, (m, f) in enumerate([("lr", 1.0), ("oracle", 0.0), ("fm-pre", 0.0)])
+    ]
+    plots.trajectory_plot(recs, "d@v1", tmp_path / "t.png", protocol="quick")
+    (fig,) = figures
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [
+        "context", "true", "fm-pre (0 %)", "lr (100 %)", "oracle (0 %)"
+    ]
+    _legend_outside(fig, legend)
+    assert "protocol quick" in fig._suptitle.get_text()
+
+
+# ----------------------------------------------------------------------------- transfer protocols
+def test_transfer_columns_get_their_own_heading_and_their_training_manifest_is_checked(
+    tmp_path: Path, home: Path, capsys: pytest.CaptureFixture  # noqa: F811 - the fixture
+) -> None:
+    import_rig(write_rig(tmp_path / "lab-a", n_runs=6, seed=0), "lab-a", "--val-runs", "1", "--test-runs", "1")
+    import_rig(write_rig(tmp_path / "lab-b", n_runs=3, seed=50), "lab-b", "--split-by", "test")
+    (tmp_path / "my_model.py").write_text(USER_MODEL)
+    proto = tmp_path / "a-to-b.yaml"
+    proto.write_text(yaml.safe_dump({
+        "name": "a-to-b", "c": 12, "m": 12, "fractions": [1.0], "repeats": 2,
+        "datasets": [{"id": "lab-b@v1", "train_on": "lab-a@v1"}], "budgets": {"*": {}},
+    }))
+    results = tmp_path / "results"
+    for model in (f"{tmp_path / 'my_model.py'}:TrainedOnA", "persistence"):
+        assert main(["bench", "run", "--model", model, "--protocol", str(proto), "--results-dir", str(results),
+                     "--no-progress"]) == 0
+    assert main(["leaderboard", "build", "--results-dir", str(results), "--protocol", str(proto), "--no-plots"]) == 0
+    readme = (tmp_path / "results-board" / "README.md").read_text()
+    assert "### trained on lab-a@v1, tested on lab-b@v1" in readme
+    page = (tmp_path / "results-board" / "index.html").read_text()
+    assert "trained on lab-a@v1, tested on lab-b@v1 (a-to-b)" in page
+    csv = (tmp_path / "results-board" / "leaderboard.csv").read_text()
+    assert "a-to-b,lab-b@v1,lab-a@v1,trained-on-a," in csv
+    capsys.readouterr()
+    # a run trained on another build of lab-a is refused, naming the field and both hashes
+    path = results / "trained-on-a" / "results.jsonl"
+    recs = [json.loads(x) for x in path.read_text().splitlines()]
+    recs[1]["train_dataset_sha256"] = "f" * 64
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    assert main(["leaderboard", "validate", str(results / "trained-on-a"), "--protocol", str(proto)]) == 1
+    out = capsys.readouterr().out
+    published = home / "definitions" / "lab-a" / "v1" / "manifest.json"
+    assert "line 2: field 'train_dataset_sha256'" in out and "f" * 64 in out
+    assert hashlib.sha256(published.read_bytes()).hexdigest() in out
+
+
+def test_budget_caption_says_no_training_for_a_training_free_model() -> None:
+    from dynfm.harness.protocol import parse_protocol
+
+    p = parse_protocol({"name": "ft-budget", "c": 32, "m": 32, "fractions": [0.02], "repeats": 2,
+                        "datasets": [{"id": "cartpole-fixed-zero@v1"}], "budgets": {"*": {}}}, where="ft-budget.yaml")
+    es = [_e("fnn", 0.02, 0.01, 0.005, 0.02), _e("extrapolate", 0.0, 1.0, 1.0, 1.0, "training-free", 1)]
+    for e in es:
+        e.protocol = "ft-budget"
+    table = front_page.budget_table(es, {"ft-budget": p}, "ft-budget", None)
+    assert "| `extrapolate` (ft-budget: no training) | training-free |" in table
+    assert "| `fnn` (ft-budget: its defaults) |" in table
