@@ -79,7 +79,7 @@ def overhead(runs: int) -> tuple[float, float]:
 
 
 def smoke() -> tuple[float, float, dict[str, dict[str, int]]]:
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
 
     proto = load_protocol(REPO / "benchmark" / "smoke.yaml")
     env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}

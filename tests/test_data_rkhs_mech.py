@@ -18,7 +18,8 @@ import yaml
 
 from dynfm.data.builders import BuildContext, ShardSpec, get_builder
 from dynfm.data.builders.rkhs import total_variation
-from dynfm.data.builders.rkhs_mech import RKHSMechBuilder, input_effect, validate_generator
+from dynfm.data.builders.rkhs_mech import RKHSMechBuilder, input_effect
+from dynfm.data.builders.rkhs_mech_config import validate_generator
 from dynfm.data.trajectory import DataError
 from dynfm.models.reference import Oracle
 from dynfm.systems import rkhs as rkhs_sys

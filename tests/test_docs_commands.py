@@ -115,7 +115,7 @@ def _subcommands(cmd: str) -> list[list[str]]:
 def test_synopsis_lines_name_real_subcommands_and_options(
     where: str, cmd: str, capsys: pytest.CaptureFixture
 ) -> None:
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
 
     for path in _subcommands(cmd):
         with pytest.raises(SystemExit) as exc:
@@ -133,7 +133,7 @@ def test_synopsis_lines_name_real_subcommands_and_options(
 
 @pytest.mark.parametrize(("where", "cmd"), [x for x in COMMANDS if kind(x[1]) == "parse"])
 def test_gpu_and_paper_commands_parse(where: str, cmd: str) -> None:
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
     from dynfm.models.registry import get
 
     args = build_parser().parse_args(shlex.split(cmd)[1:])

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from dynfm.cli import main
-from dynfm.harness.protocol import load_protocol
+from dynfm.harness.protocol_files import load_protocol
 from dynfm.harness.run_data import Cell, DataCache
 
 REPO = Path(__file__).resolve().parents[1]

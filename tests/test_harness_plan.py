@@ -7,7 +7,7 @@ from pathlib import Path
 
 from dynfm.cli import main
 from dynfm.harness.plan import fit_steps, plan, pool_size, seconds_per_step
-from dynfm.harness.protocol import load_protocol
+from dynfm.harness.protocol_files import load_protocol
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dynfm.harness import metrics
-from dynfm.harness.protocol import ProtocolError, find_protocol, load_protocol, parse_protocol
+from dynfm.harness.protocol import ProtocolError, parse_protocol
+from dynfm.harness.protocol_files import find_protocol, load_protocol
 from dynfm.harness.submission import SubmissionError, load_submission, parse_submission
 from test_harness_toys import protocol_yaml, write_protocol
 

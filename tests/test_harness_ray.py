@@ -10,7 +10,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 import test_harness_toys  # noqa: E402
-from dynfm.harness.protocol import load_protocol  # noqa: E402
+from dynfm.harness.protocol_files import load_protocol  # noqa: E402
 from dynfm.harness.results_file import ResultsFile  # noqa: E402
 from dynfm.harness.runner import run_benchmark  # noqa: E402
 from test_harness_toys import toy_loader, write_protocol  # noqa: E402

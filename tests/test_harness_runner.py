@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dynfm.harness.model_spec import ModelSpecError, resolve_model
-from dynfm.harness.protocol import load_protocol
+from dynfm.harness.protocol_files import load_protocol
 from dynfm.harness.results_file import FolderLock, ResultsFile, RunnerLocked
 from dynfm.harness.runner import run_benchmark
 from test_harness_toys import toy_loader, write_protocol, write_user_model

@@ -243,7 +243,7 @@ def make_results(root: Path) -> tuple[Path, Path]:
     Returns (benchmark dir holding toy.yaml, results dir). Set ``DYNFM_BENCHMARK`` to the first
     so that validation finds the protocol by name.
     """
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
     from dynfm.harness.runner import run_benchmark
 
     bench = Path(root) / "benchmark"

@@ -64,7 +64,7 @@ def test_a_bad_kind_attribute_is_refused_before_any_run(tmp_path: Path) -> None:
 def test_a_training_free_model_runs_at_zero_validates_and_is_ranked(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
     from dynfm.leaderboard.cli import build_leaderboard
     from dynfm.leaderboard.validate import validate_folder
 
@@ -90,7 +90,7 @@ def test_a_training_free_model_runs_at_zero_validates_and_is_ranked(
 def test_a_from_scratch_folder_that_never_trained_is_told_its_kind(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
     from dynfm.leaderboard.validate import validate_folder
 
     bench, results = make_results(tmp_path)

@@ -11,7 +11,9 @@ import pytest
 import yaml
 
 from dynfm.cli import main
-from dynfm.harness.protocol import ProtocolError, check_datasets, load_protocol, parse_protocol
+from dynfm.harness.protocol import ProtocolError, parse_protocol
+from dynfm.harness.protocol_datasets import check_datasets
+from dynfm.harness.protocol_files import load_protocol
 from dynfm.harness.results_file import ResultsFile
 
 REPO = Path(__file__).resolve().parents[1]

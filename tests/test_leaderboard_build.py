@@ -149,6 +149,7 @@ def test_claims_hold_on_paper_like_results() -> None:
         "F6": "holds",
         "X1": "not measured",
         "X2": "not measured",
+        "X3": "not measured",
     }, v
 
 
@@ -201,6 +202,17 @@ def test_control_claims_compare_the_two_pretraining_corpora() -> None:
     assert v["X1"] == "fails" and v["X2"] == "fails"
     ev = {c.id: c.evidence for c in claims.evaluate(with_control(600.0, 1.5), "p")}
     assert "cartpole-hw 0 %: fm-pre-control 600 vs fm-pre 500" in ev["X1"]
+
+
+def test_mech_claim_needs_fm_pre_mech_below_persistence_and_fm_pre_everywhere() -> None:
+    es = paper_like()  # fm-pre zero-shot on HW is 500 there
+    es.append(_e("persistence", HW, 0.0, 30.0, 30.0, 30.0, "reference"))
+    es.append(_e("fm-pre-mech", HW, 0.0, 20.0, 20.0, 20.0, "zero-shot"))
+    assert verdicts(es)["X3"] == "holds"
+    es[-1] = _e("fm-pre-mech", HW, 0.0, 40.0, 40.0, 40.0, "zero-shot")  # beats fm-pre, not persistence
+    assert verdicts(es)["X3"] == "fails"
+    ev = {c.id: c.evidence for c in claims.evaluate(es, "p")}
+    assert "cartpole-hw: fm-pre-mech 40 vs persistence 30, fm-pre 500" in ev["X3"]
 
 
 def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> None:

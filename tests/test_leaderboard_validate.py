@@ -201,7 +201,7 @@ def test_validate_cli(built: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch,
 # ----------------------------------------------------------------------------- the grain of refusal
 def _two_protocols(sub: Path, bench: Path) -> str:
     """Give the folder a second protocol cell: a copy of toy.yaml under another name, same records."""
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
 
     text = (bench / "toy.yaml").read_text().replace("name: toy", "name: toy2")
     (bench / "toy2.yaml").write_text(text)

@@ -81,7 +81,7 @@ def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str
 
 def _protocol_presets() -> list[tuple[str, str]]:
     """(dataset id, preset) of every preset a committed protocol (benchmark/*.yaml) uses."""
-    from dynfm.harness.protocol import load_protocol
+    from dynfm.harness.protocol_files import load_protocol
 
     used = set()
     for path in sorted((REPO / "benchmark").glob("*.yaml")):

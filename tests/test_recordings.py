@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from dynfm.data.builders import BuildContext, get_builder
-from dynfm.data.builders.recordings import read_run
+from dynfm.data.builders.recordings_read import read_run
 from dynfm.data.registry import card_header, deep_merge
 
 REPO = Path(__file__).resolve().parents[1]

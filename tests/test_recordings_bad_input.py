@@ -9,14 +9,9 @@ import numpy as np
 import pytest
 
 from dynfm.data.builders import BuildContext, ShardSpec
-from dynfm.data.builders.recordings import (
-    Processing,
-    RefusedFile,
-    build_recordings_shard,
-    plan_recordings,
-    process_table,
-    read_run,
-)
+from dynfm.data.builders.recordings import build_recordings_shard, plan_recordings
+from dynfm.data.builders.recordings_process import Processing, process_table
+from dynfm.data.builders.recordings_read import RefusedFile, read_run
 from dynfm.data.download import ChecksumError
 from dynfm.data.trajectory import DataError
 from dynfm.fileio import sha256_file

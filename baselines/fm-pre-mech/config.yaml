@@ -14,5 +14,6 @@ pretraining:
     --huber-delta 2 --val-metric mse --augment-flip --augment-permute --precision auto
     --threads 1 --seed 3
   stage3_resumed: >-
-    the same command with --steps 3500 --max-seconds 6800, plus
-    --release baselines/fm-pre-mech --release-dtype bf16 (resumed at step 500)
+    the same command with --steps 3500 --max-seconds 6800 (resumed at step 500), then with
+    --steps 3000 --max-seconds 6300 (resumed at step 1250), plus
+    --release baselines/fm-pre-mech --release-dtype bf16

@@ -18,17 +18,19 @@ README.md` (``make publish``), a maintainer's step.
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
+
+from dynfm.cli import main as cli
+from dynfm.data.build import build_dataset
+from dynfm.data.registry import list_datasets
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def step_datasets() -> None:
-    from dynfm.data.build import build_dataset
-    from dynfm.data.registry import list_datasets
-
     print("== 1. datasets (small presets) ==")
     for d in list_datasets():
         if "small" not in d.presets:
@@ -52,8 +54,6 @@ def step_datasets() -> None:
 
 def step_benchmark() -> None:
     """A small live run: the smoke protocol for the models that train in seconds."""
-    from dynfm.cli import main as cli
-
     out = REPO / "runs" / "demo"
     print(f"== 2. live smoke benchmark (results in {out.relative_to(REPO)}/) ==")
     for model in ("persistence", "lr", "parrot", "fm-pre"):
@@ -68,10 +68,6 @@ def step_leaderboard(out: Path | None = None) -> list[str]:
     Returns the committed files the rendering does not reproduce (empty: the committed board is
     what the committed results give). Raises SystemExit when a results folder or protocol cell is
     refused (``--strict``): the reasons are printed, nothing is written."""
-    import shutil
-
-    from dynfm.cli import main as cli
-
     out = out or REPO / "runs" / "demo"
     board = out / "leaderboard"
     print(f"== 3. leaderboard: validate leaderboard/results/, render into {_rel(board)}/ ==")

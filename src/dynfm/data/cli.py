@@ -8,6 +8,11 @@ import time
 from pathlib import Path
 
 from dynfm.data import cache
+from dynfm.data.api import open_manifest
+from dynfm.data.build import build_dataset
+from dynfm.data.importer import register_import
+from dynfm.data.manifest import Manifest
+from dynfm.data.registry import definitions_roots, list_datasets, origin_of, resolve, user_root
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -17,8 +22,6 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """Every definition of every searched folder, with where it comes from (built-in, $DYNFM_DATASETS, user)."""
-    from dynfm.data.registry import definitions_roots, list_datasets, origin_of, user_root
-
     rows = []
     for d in list_datasets():
         built = [p.name for p in (cache.home() / "datasets" / d.id).glob("v*") if (p / "manifest.json").exists()]
@@ -57,8 +60,6 @@ def _summary(manifest) -> str:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    from dynfm.data.build import build_dataset
-
     t0 = time.perf_counter()
     m = build_dataset(
         args.dataset,
@@ -74,9 +75,6 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from dynfm.data.manifest import Manifest
-    from dynfm.data.registry import resolve
-
     d = resolve(args.dataset)
     m = Manifest.load(cache.dataset_dir(d.id, d.version, args.preset) / "manifest.json")
     problems = m.verify()
@@ -94,9 +92,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from dynfm.data.manifest import Manifest
-    from dynfm.data.registry import resolve
-
     d = resolve(args.dataset)
     path = cache.dataset_dir(d.id, d.version, args.preset) / "manifest.json"
     if not path.exists() and not args.preset and d.published_manifest.exists():
@@ -128,8 +123,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from dynfm.data.api import open_manifest
-    from dynfm.data.hdf5 import export_hdf5
+    from dynfm.data.hdf5 import export_hdf5  # h5py: only `datasets export` needs it (kept off CLI start-up)
 
     if args.format != "hdf5":
         raise ValueError(f"unknown export format {args.format!r}: only hdf5 (Parquet is the canonical format)")
@@ -142,8 +136,6 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_get(args: argparse.Namespace) -> int:
     """Fetch upstream files (recordings) and build; for generated datasets this is `build`."""
-    from dynfm.data.build import build_dataset
-
     m = build_dataset(args.dataset, preset=args.preset, mirror=args.mirror, progress=not args.quiet)
     print(_summary(m))
     return 0
@@ -187,8 +179,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--output", "-o", default=None, help="output file (default: in the dataset folder)")
     p.add_argument("--split", action="append", default=None, help="split(s) to export (default: all)")
     p.set_defaults(func=cmd_export)
-    try:
-        from dynfm.data.importer import register_import
-    except ImportError:  # the import command lives with the recordings builders
-        return
-    register_import(sub)
+    register_import(sub)  # the import command lives with the recordings builders (dynfm.data.importer)

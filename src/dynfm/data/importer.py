@@ -34,9 +34,12 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import pyarrow.parquet as pq
 import yaml
 
-from dynfm.data.builders.recordings import Processing
+from dynfm.data.build import build_dataset
+from dynfm.data.builders.recordings_process import Processing
+from dynfm.data.registry import ENV_DEFINITIONS, definitions_roots, user_root
 from dynfm.data.trajectory import DataError
 from dynfm.fileio import atomic_path, atomic_write_text, sha256_file
 
@@ -57,8 +60,6 @@ def find_runs(folder: Path) -> list[Path]:
 def header_of(path: Path) -> list[str]:
     """Column names of a run without reading its data."""
     if path.suffix.lower() in (".parquet", ".pq"):
-        import pyarrow.parquet as pq
-
         return list(pq.read_schema(path).names)
     with open(path, encoding="utf-8", errors="replace") as f:
         for line in f:
@@ -247,8 +248,6 @@ def run_import(args: argparse.Namespace) -> int:
     cmap = column_map(args)
     check_columns(folder, runs, cmap)
     cfg = make_config(args, folder, runs, cmap)
-    from dynfm.data.registry import definitions_roots, user_root
-
     root = Path(args.into).expanduser() if args.into else user_root()
     target = root / args.id
     _refuse_shadowing(root, args.id, definitions_roots())
@@ -280,15 +279,10 @@ def _refuse_shadowing(root: Path, dataset_id: str, roots: list[Any]) -> None:
 
 
 def _searched(root: Path) -> bool:
-    from dynfm.data.registry import definitions_roots
-
     return any(r.path.resolve() == root.resolve() for r in definitions_roots())
 
 
 def _build(root: Path, spec: str, publish: Path, args: argparse.Namespace) -> int:
-    from dynfm.data.build import build_dataset
-    from dynfm.data.registry import ENV_DEFINITIONS
-
     old = os.environ.get(ENV_DEFINITIONS)
     searched = _searched(root)
     if not searched:  # an --into folder nobody searches yet: search it for this build only

@@ -30,6 +30,8 @@ from typing import Any
 
 import yaml
 
+from dynfm.data import cache
+from dynfm.data.manifest import Manifest
 from dynfm.data.trajectory import DataError
 
 # the C-accelerated safe loader where libyaml is present (same semantics as yaml.safe_load)
@@ -67,8 +69,6 @@ def builtin_root() -> Path | None:
 
 def user_root() -> Path:
     """``$DYNFM_HOME/definitions``: the default target of ``dynfm datasets import`` (not created here)."""
-    from dynfm.data import cache
-
     return cache.home() / "definitions"
 
 
@@ -258,8 +258,6 @@ def resolve(spec: str) -> DatasetDef:
     if not old.exists():
         versions = sorted({current, *(p.name for p in folder.glob("v*") if (p / "manifest.json").exists())})
         raise KeyError(f"{name}: unknown version {version!r}; published: {', '.join(versions)}")
-    from dynfm.data.manifest import Manifest
-
     published = Manifest.load(old).data
     cfg_old = dict(published["generator"]["config"])
     if published.get("upstream"):  # stored once, at the top level of the manifest

@@ -143,7 +143,7 @@ class TrajectorySet:
     # ------------------------------------------------------------------ conversions
     def to_torch(self) -> dict[str, Any]:
         """Zero-copy torch tensors ``x``, ``u``, ``dt``, ``ids``."""
-        import torch
+        import torch  # heavy; the data layer itself needs no torch
 
         return {
             "x": torch.from_numpy(self.x),
@@ -154,7 +154,7 @@ class TrajectorySet:
 
     def to_hf(self):  # -> datasets.Dataset
         """A Hugging Face ``datasets.Dataset`` with one row per trajectory (nested [L, d] lists)."""
-        import datasets
+        import datasets  # optional: Hugging Face `datasets` is not a dependency of dynfm
 
         return datasets.Dataset.from_dict(
             {
@@ -175,7 +175,7 @@ class TrajectorySet:
         state name — and ``split`` (``split=`` or the set's ``meta["split"]``). Per-trajectory
         columns of ``extra`` that are scalars (``source_file``, ``start_index``, …) are repeated on
         every row of their trajectory. pandas is imported here, not by the data layer."""
-        import pandas as pd
+        import pandas as pd  # heavy; only this conversion needs it
 
         n, length = len(self), self.L
         schema = self.meta.get("schema") or {}

@@ -2,7 +2,8 @@
 
 from dynfm.harness.metrics import score
 from dynfm.harness.model_spec import resolve_model
-from dynfm.harness.protocol import Protocol, load_protocol
+from dynfm.harness.protocol import Protocol
+from dynfm.harness.protocol_files import load_protocol
 from dynfm.harness.results_file import ResultsFile, load_results
 from dynfm.harness.runner import run_benchmark
 from dynfm.harness.submission import Submission, load_submission

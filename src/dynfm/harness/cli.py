@@ -16,7 +16,8 @@ import textwrap
 
 from dynfm.harness import plan as plan_doc
 from dynfm.harness.plan import plan, render
-from dynfm.harness.protocol import builtin_protocols, check_datasets, load_protocol
+from dynfm.harness.protocol_datasets import check_datasets
+from dynfm.harness.protocol_files import builtin_protocols, load_protocol
 from dynfm.harness.runner import run_benchmark
 from dynfm.harness.submission import KINDS
 from dynfm.models import catalog

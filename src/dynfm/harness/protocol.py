@@ -53,14 +53,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
-
-import yaml
 
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 DATASET_RE = re.compile(r"^[a-z0-9][a-z0-9-]*@v[0-9]+$")
@@ -185,38 +180,41 @@ class Protocol:
         return out
 
 
-def _err(where: str, fld: str, msg: str) -> ProtocolError:
+def field_error(where: str, fld: str, msg: str) -> ProtocolError:
+    """The error of one field of a protocol file: ``<file>: field '<field>': <msg>``."""
     return ProtocolError(f"{where}: field '{fld}': {msg}")
 
 
 def _int(raw: dict, key: str, where: str, *, default: Any = None, minimum: int = 0) -> int:
     v = raw.get(key, default)
     if v is None:
-        raise _err(where, key, "is required")
+        raise field_error(where, key, "is required")
     if isinstance(v, bool) or not isinstance(v, int):
-        raise _err(where, key, f"must be an integer, got {v!r}")
+        raise field_error(where, key, f"must be an integer, got {v!r}")
     if v < minimum:
-        raise _err(where, key, f"must be >= {minimum}, got {v}")
+        raise field_error(where, key, f"must be >= {minimum}, got {v}")
     return v
 
 
 def _num(v: Any, where: str, key: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise _err(where, key, f"must be a finite number, got {v!r}")
+        raise field_error(where, key, f"must be a finite number, got {v!r}")
     return float(v)
 
 
 def _fractions(v: Any, where: str, key: str, *, allow_empty: bool) -> tuple[float, ...]:
     if not isinstance(v, list) or (not v and not allow_empty):
-        raise _err(where, key, f"must be a {'' if allow_empty else 'non-empty '}list of numbers in (0, 1], got {v!r}")
+        raise field_error(
+            where, key, f"must be a {'' if allow_empty else 'non-empty '}list of numbers in (0, 1], got {v!r}"
+        )
     out = []
     for f in v:
         f = _num(f, where, key)
         if not 0.0 < f <= 1.0:
-            raise _err(where, key, f"fractions must lie in (0, 1] (zero-shot is implied), got {f}")
+            raise field_error(where, key, f"fractions must lie in (0, 1] (zero-shot is implied), got {f}")
         out.append(f)
     if len(set(out)) != len(out):
-        raise _err(where, key, f"has duplicates: {v}")
+        raise field_error(where, key, f"has duplicates: {v}")
     return tuple(sorted(out))
 
 
@@ -225,15 +223,15 @@ def _splits(v: Any, where: str, key: str) -> tuple[str, str, str]:
     if v is None:
         return SPLIT_ROLES
     if not isinstance(v, dict):
-        raise _err(where, key, f"must be a mapping {{train: NAME, val: NAME, test: NAME}}, got {v!r}")
+        raise field_error(where, key, f"must be a mapping {{train: NAME, val: NAME, test: NAME}}, got {v!r}")
     bad = sorted(set(v) - set(SPLIT_ROLES))
     if bad:
-        raise _err(where, f"{key}.{bad[0]}", f"unknown role (allowed: {', '.join(SPLIT_ROLES)})")
+        raise field_error(where, f"{key}.{bad[0]}", f"unknown role (allowed: {', '.join(SPLIT_ROLES)})")
     out = []
     for role in SPLIT_ROLES:
         name = v.get(role, role)
         if not isinstance(name, str) or not SPLIT_RE.match(name):
-            raise _err(where, f"{key}.{role}", f"must be a split name of the dataset's manifest, got {name!r}")
+            raise field_error(where, f"{key}.{role}", f"must be a split name of the dataset's manifest, got {name!r}")
         out.append(name)
     return out[0], out[1], out[2]
 
@@ -259,26 +257,30 @@ def _train_on(d: dict[str, Any], where: str, fld: str) -> tuple[str | None, str 
     raw = d.get("train_on")
     if raw is None:
         if "dt_tolerance" in d:
-            raise _err(where, f"{fld}.dt_tolerance", "applies to a transfer entry only (add train_on: NAME@vN)")
+            raise field_error(where, f"{fld}.dt_tolerance", "applies to a transfer entry only (add train_on: NAME@vN)")
         return None, None, DEFAULT_DT_TOLERANCE
     if isinstance(raw, str):
         raw = {"id": raw}
     if not isinstance(raw, dict):
-        raise _err(where, f"{fld}.train_on", f"must be a dataset id NAME@vN or {{id: NAME@vN, preset: P}}, got {raw!r}")
+        raise field_error(
+            where, f"{fld}.train_on", f"must be a dataset id NAME@vN or {{id: NAME@vN, preset: P}}, got {raw!r}"
+        )
     bad = sorted(set(raw) - TRAIN_ON_FIELDS)
     if bad:
-        raise _err(where, f"{fld}.train_on.{bad[0]}", f"unknown field (allowed: {sorted(TRAIN_ON_FIELDS)})")
+        raise field_error(where, f"{fld}.train_on.{bad[0]}", f"unknown field (allowed: {sorted(TRAIN_ON_FIELDS)})")
     tid = raw.get("id")
     if not isinstance(tid, str) or not DATASET_RE.match(tid):
-        raise _err(where, f"{fld}.train_on.id", f"must be a dataset id pinned to a version (NAME@vN), got {tid!r}")
+        raise field_error(
+            where, f"{fld}.train_on.id", f"must be a dataset id pinned to a version (NAME@vN), got {tid!r}"
+        )
     tpreset = raw.get("preset")
     if tpreset is not None and (not isinstance(tpreset, str) or not tpreset):
-        raise _err(where, f"{fld}.train_on.preset", f"must be a preset name, got {tpreset!r}")
+        raise field_error(where, f"{fld}.train_on.preset", f"must be a preset name, got {tpreset!r}")
     tol = _num(d.get("dt_tolerance", DEFAULT_DT_TOLERANCE), where, f"{fld}.dt_tolerance")
     if not 0.0 <= tol < 1.0:
-        raise _err(where, f"{fld}.dt_tolerance", f"a relative tolerance in [0, 1), got {tol}")
+        raise field_error(where, f"{fld}.dt_tolerance", f"a relative tolerance in [0, 1), got {tol}")
     if tid == d.get("id") and tpreset == d.get("preset"):
-        raise _err(where, f"{fld}.train_on", "names the dataset tested on: drop train_on for an in-domain entry")
+        raise field_error(where, f"{fld}.train_on", "names the dataset tested on: drop train_on for an in-domain entry")
     return tid, tpreset, tol
 
 
@@ -288,13 +290,13 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         raise ProtocolError(f"{where}: expected a mapping at the top level, got {type(raw).__name__}")
     unknown = sorted(set(raw) - TOP_FIELDS)
     if unknown:
-        raise _err(where, unknown[0], f"unknown field (allowed: {', '.join(sorted(TOP_FIELDS))})")
+        raise field_error(where, unknown[0], f"unknown field (allowed: {', '.join(sorted(TOP_FIELDS))})")
     name = raw.get("name")
     if not isinstance(name, str) or not NAME_RE.match(name):
-        raise _err(where, "name", f"must match {NAME_RE.pattern}, got {name!r}")
+        raise field_error(where, "name", f"must match {NAME_RE.pattern}, got {name!r}")
     desc = raw.get("description", "")
     if not isinstance(desc, str):
-        raise _err(where, "description", "must be a string")
+        raise field_error(where, "description", "must be a string")
     c = _int(raw, "c", where, minimum=1)
     m = _int(raw, "m", where, minimum=1)
     fractions = _fractions(raw.get("fractions"), where, "fractions", allow_empty=False)
@@ -305,34 +307,34 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
     example = _int(raw, "example_window", where, default=0)
     to = raw.get("timeouts", {}) or {}
     if not isinstance(to, dict):
-        raise _err(where, "timeouts", "must be a mapping {fit_s, predict_s}")
+        raise field_error(where, "timeouts", "must be a mapping {fit_s, predict_s}")
     bad = sorted(set(to) - TIMEOUT_FIELDS)
     if bad:
-        raise _err(where, f"timeouts.{bad[0]}", f"unknown field (allowed: {sorted(TIMEOUT_FIELDS)})")
+        raise field_error(where, f"timeouts.{bad[0]}", f"unknown field (allowed: {sorted(TIMEOUT_FIELDS)})")
     fit_s = _num(to.get("fit_s", 3600), where, "timeouts.fit_s")
     pred_s = _num(to.get("predict_s", 600), where, "timeouts.predict_s")
     if fit_s <= 0 or pred_s <= 0:
-        raise _err(where, "timeouts", "timeouts must be > 0 seconds")
+        raise field_error(where, "timeouts", "timeouts must be > 0 seconds")
 
     ds_raw = raw.get("datasets")
     if not isinstance(ds_raw, list) or not ds_raw:
-        raise _err(where, "datasets", "must be a non-empty list of {id: NAME@vN, ...}")
+        raise field_error(where, "datasets", "must be a non-empty list of {id: NAME@vN, ...}")
     datasets = []
     for i, d in enumerate(ds_raw):
         fld = f"datasets[{i}]"
         if isinstance(d, str):
             d = {"id": d}
         if not isinstance(d, dict):
-            raise _err(where, fld, f"must be a mapping with 'id', got {d!r}")
+            raise field_error(where, fld, f"must be a mapping with 'id', got {d!r}")
         bad = sorted(set(d) - DATASET_FIELDS)
         if bad:
-            raise _err(where, f"{fld}.{bad[0]}", f"unknown field (allowed: {sorted(DATASET_FIELDS)})")
+            raise field_error(where, f"{fld}.{bad[0]}", f"unknown field (allowed: {sorted(DATASET_FIELDS)})")
         did = d.get("id")
         if not isinstance(did, str) or not DATASET_RE.match(did):
-            raise _err(where, f"{fld}.id", f"must be a dataset id pinned to a version (NAME@vN), got {did!r}")
+            raise field_error(where, f"{fld}.id", f"must be a dataset id pinned to a version (NAME@vN), got {did!r}")
         preset = d.get("preset")
         if preset is not None and (not isinstance(preset, str) or not preset):
-            raise _err(where, f"{fld}.preset", f"must be a preset name, got {preset!r}")
+            raise field_error(where, f"{fld}.preset", f"must be a preset name, got {preset!r}")
         fr = _fractions(d["fractions"], where, f"{fld}.fractions", allow_empty=True) if "fractions" in d else fractions
         mtw = d.get("max_test_windows")
         if mtw is not None:
@@ -340,7 +342,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         roles = _splits(d.get("splits"), where, f"{fld}.splits")
         train_id, train_preset, dt_tol = _train_on(d, where, fld)
         if roles[0] != "train" and fr not in ((), (1.0,)):
-            raise _err(
+            raise field_error(
                 where,
                 f"{fld}.fractions",
                 f"a custom train split ({roles[0]!r}) is used whole: fractions must be [1.0] or [], got {list(fr)}",
@@ -361,14 +363,14 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         )
     keys = [d.key for d in datasets]
     if len(set(keys)) != len(keys):
-        raise _err(where, "datasets", f"lists a dataset twice: {keys}")
+        raise field_error(where, "datasets", f"lists a dataset twice: {keys}")
 
     budgets = raw.get("budgets", {}) or {}
     if not isinstance(budgets, dict):
-        raise _err(where, "budgets", "must be a mapping model name -> {kwarg: value}")
+        raise field_error(where, "budgets", "must be a mapping model name -> {kwarg: value}")
     for k, v in budgets.items():
         if not isinstance(k, str) or not isinstance(v, dict) or not all(isinstance(a, str) for a in v):
-            raise _err(where, f"budgets.{k}", f"must be a mapping of keyword arguments, got {v!r}")
+            raise field_error(where, f"budgets.{k}", f"must be a mapping of keyword arguments, got {v!r}")
 
     canonical = {
         "name": name,
@@ -403,154 +405,3 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         sha256=digest,
         path=where,
     )
-
-
-def benchmark_dirs() -> list[Path]:
-    """Where profile names are looked up: ``$DYNFM_BENCHMARK``, ``./benchmark``, the source checkout."""
-    out = []
-    env = os.environ.get("DYNFM_BENCHMARK")
-    if env:
-        out.append(Path(env))
-    out.append(Path.cwd() / "benchmark")
-    for parent in Path(__file__).resolve().parents:
-        if (parent / "benchmark").is_dir() and (parent / "pyproject.toml").exists():
-            out.append(parent / "benchmark")
-            break
-    return out
-
-
-def find_protocol(name_or_path: str | os.PathLike) -> Path:
-    """A profile name (``smoke``) or a path to a YAML file → the file."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        if not p.exists():
-            raise FileNotFoundError(f"{p}: protocol file not found")
-        return p
-    for d in benchmark_dirs():
-        cand = d / f"{name_or_path}.yaml"
-        if cand.exists():
-            return cand
-    known = ", ".join(builtin_protocols()) or "none"
-    raise FileNotFoundError(
-        f"protocol {str(name_or_path)!r} not found in {', '.join(str(d) for d in benchmark_dirs())} "
-        f"(give a profile name — {known} — or the path of your protocol file, e.g. --protocol my-rig.yaml)"
-    )
-
-
-def load_protocol(name_or_path: str | os.PathLike) -> Protocol:
-    """Load and validate a protocol by profile name or path (``yaml.safe_load``: no code runs)."""
-    path = find_protocol(name_or_path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ProtocolError(f"{path}: invalid YAML ({exc})") from exc
-    return parse_protocol(raw, str(path))
-
-
-def builtin_protocols() -> list[str]:
-    """Profile names of the protocols that ship with dynfm (``benchmark/*.yaml`` of the checkout).
-
-    The one list the CLI's help and messages are built from, so they never name a protocol that
-    is not there or miss one that is."""
-    for d in reversed(benchmark_dirs()):  # the checkout's folder is the last one searched
-        if (d.parent / "pyproject.toml").exists():
-            return sorted(p.stem for p in d.glob("*.yaml"))
-    return []
-
-
-def is_protocol_path(value: str | os.PathLike) -> bool:
-    """A ``--protocol`` value that is a file path rather than a profile name."""
-    p = Path(value)
-    return p.suffix in (".yaml", ".yml") or len(p.parts) > 1
-
-
-def protocol_loader(
-    values: list[str] | None, fallback: Callable[[str], Protocol] | None = None
-) -> tuple[list[str] | None, Callable[[str], Protocol]]:
-    """``--protocol`` values (profile names or file paths) → (protocol names, loader by name).
-
-    Records name their protocol by name only; a protocol of one's own (an imported rig, a transfer)
-    lives in a file outside ``benchmark/``, so the leaderboard looks a name up in the given files
-    first and falls back to ``benchmark/`` (``fallback``, default `load_protocol`). Two files of one
-    name are an error naming both."""
-    base = fallback or load_protocol
-    if not values:
-        return None, base
-    given: dict[str, Protocol] = {}
-    names: list[str] = []
-    for v in values:
-        if is_protocol_path(v):
-            proto = load_protocol(v)
-            other = given.get(proto.name)
-            if other is not None and other.path != proto.path:
-                raise ProtocolError(
-                    f"{proto.path}: field 'name': {proto.name!r} is also the name of {other.path}; "
-                    "records name their protocol, so two files of one name cannot be told apart"
-                )
-            given[proto.name] = proto
-            names.append(proto.name)
-        else:
-            names.append(str(v))
-
-    def load(name: str) -> Protocol:
-        return given[name] if name in given else base(name)
-
-    return names, load
-
-
-def check_datasets(protocol: Protocol) -> None:
-    """Every dataset of the protocol is defined (with its preset), and a transfer pair shares its schema.
-
-    Run before anything is written or run: a missing dataset or a mismatched pair is a
-    `ProtocolError` naming the protocol file and field and, for a schema mismatch, both dataset
-    definitions and the schema field. Sample times stated in both definitions (``generator.dt``)
-    are compared here; measured ones (recordings) by `check_dt` once the data is loaded."""
-    from dynfm.data import registry
-
-    def definition(spec: str, preset: str | None, fld: str) -> Any:
-        try:
-            d = registry.resolve(spec)
-            cfg = d.resolved_config(preset)
-        except (KeyError, ValueError, FileNotFoundError) as exc:
-            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            raise _err(protocol.path, fld, str(msg)) from exc
-        return d, cfg
-
-    for i, e in enumerate(protocol.datasets):
-        fld = f"datasets[{i}]"
-        test_def, test_cfg = definition(e.id, e.preset, f"{fld}.id" if not e.preset else f"{fld}.preset")
-        if not e.transfer:
-            continue
-        train_fld = f"{fld}.train_on" + (".preset" if e.train_preset else "")
-        train_def, train_cfg = definition(str(e.train_id), e.train_preset, train_fld)
-        a, b = train_cfg.get("schema") or {}, test_cfg.get("schema") or {}
-        for key in SCHEMA_FIELDS:
-            if a.get(key) != b.get(key):
-                raise _err(
-                    protocol.path,
-                    f"{fld}.train_on",
-                    f"{e.train_id} and {e.id} do not share a schema: field 'schema.{key}' is {a.get(key)!r} in "
-                    f"{train_def.folder / 'config.yaml'} but {b.get(key)!r} in {test_def.folder / 'config.yaml'}; "
-                    "a transfer trains on one and tests on the other, so states and actions must be the same "
-                    "quantities in the same units",
-                )
-        dt_a, dt_b = (c.get("generator", {}).get("dt") for c in (train_cfg, test_cfg))
-        if isinstance(dt_a, (int, float)) and isinstance(dt_b, (int, float)):
-            where = f"field 'generator.dt' of {train_def.folder / 'config.yaml'} and {test_def.folder / 'config.yaml'}"
-            check_dt(protocol, e, float(dt_a), float(dt_b), where)
-
-
-def check_dt(protocol: Protocol, e: DatasetEntry, dt_train: float, dt_test: float, source: str) -> None:
-    """The sample times of a transfer pair agree within the entry's ``dt_tolerance`` (relative)."""
-    if not (math.isfinite(dt_train) and math.isfinite(dt_test)) or dt_train <= 0 or dt_test <= 0:
-        return
-    rel = abs(dt_train - dt_test) / max(dt_train, dt_test)
-    if rel > e.dt_tolerance:
-        i = protocol.datasets.index(e)
-        raise _err(
-            protocol.path,
-            f"datasets[{i}].dt_tolerance",
-            f"{e.train_id} samples every {dt_train:.6g} s but {e.id} every {dt_test:.6g} s ({source}): they differ "
-            f"by {rel:.1%}, more than the tolerance {e.dt_tolerance:g}; resample one of them (e.g. "
-            "`dynfm datasets import --resample-factor K`) or state a larger dt_tolerance",
-        )

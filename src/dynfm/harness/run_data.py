@@ -20,7 +20,8 @@ import numpy as np
 
 from dynfm.data import api, registry
 from dynfm.fileio import sha256_file
-from dynfm.harness.protocol import DatasetEntry, Protocol, ProtocolError, check_dt
+from dynfm.harness.protocol import DatasetEntry, Protocol, ProtocolError
+from dynfm.harness.protocol_datasets import check_dt
 
 
 @dataclass

@@ -26,7 +26,9 @@ from tqdm import tqdm
 
 from dynfm.harness.local_engine import run_local
 from dynfm.harness.model_spec import ModelSpec, resolve_model
-from dynfm.harness.protocol import Protocol, check_datasets, find_protocol
+from dynfm.harness.protocol import Protocol
+from dynfm.harness.protocol_datasets import check_datasets
+from dynfm.harness.protocol_files import find_protocol
 from dynfm.harness.ray_engine import run_ray
 from dynfm.harness.results_file import RESULTS_FILE, FolderLock, ResultsFile, run_key
 from dynfm.harness.run_cell import STATUSES

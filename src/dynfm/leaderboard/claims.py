@@ -22,7 +22,10 @@ an input) against ``fm-pre`` (the same budget on autonomous fields):
 * X1 "controlled pretraining helps zero-shot where actions matter": median(Pre-control) <
   median(Pre) on every dataset with inputs;
 * X2 "... and after fine-tuning": median(Ft-control) < median(Ft) at the smallest fraction of
-  every dataset with inputs.
+  every dataset with inputs;
+* X3 "pretraining on mechanical fields with inputs (``rkhs-mech``) makes zero-shot prediction
+  useful where actions matter": median(``fm-pre-mech``) below both persistence's and fm-pre's,
+  zero-shot, on every actuated dataset, the held-out IP02 rig included.
 """
 
 from __future__ import annotations
@@ -34,8 +37,10 @@ from dynfm.leaderboard.tables import Entry, fmt, pct
 
 FT, PRE, LR, FNN, ST = "fm-ft", "fm-pre", "lr", "fnn", "st"
 FT_CTL, PRE_CTL = "fm-ft-control", "fm-pre-control"
+PRE_MECH, PERSISTENCE = "fm-pre-mech", "persistence"
 FIXED = "cartpole-fixed-zero"
 WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
+ACTUATED = (*WITH_ACTIONS, "cartpole-ip02-hw")  # X3 adds the held-out rig, scored zero-shot
 HW_CARTPOLE = "cartpole-hw"
 HOLDS, FAILS, NOT_MEASURED = "holds", "fails", "not measured"
 
@@ -215,7 +220,37 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
     )
     out.append(_control_claim(v, "X1", PRE_CTL, PRE, smallest=False))
     out.append(_control_claim(v, "X2", FT_CTL, FT, smallest=True))
+    out.append(_mech_claim(v))
     return out
+
+
+def _mech_claim(v: _View) -> Claim:
+    """X3: fm-pre-mech zero-shot below both persistence and fm-pre on every actuated dataset."""
+    checks, worse, notes = 0, [], []
+    for ds in ACTUATED:
+        mech, pers, pre = (v.one(m, ds, 0.0) for m in (PRE_MECH, PERSISTENCE, PRE))
+        if mech is None or pers is None or pre is None:
+            continue
+        checks += 1
+        notes.append(
+            f"{ds}: {PRE_MECH} {fmt(mech.median)} vs {PERSISTENCE} {fmt(pers.median)}, {PRE} {fmt(pre.median)}"
+        )
+        if mech.median >= min(pers.median, pre.median):
+            worse.append(ds)
+    if not checks:
+        verdict, ev = NOT_MEASURED, f"needs {PRE_MECH}, {PERSISTENCE} and {PRE} zero-shot on a dataset with inputs"
+    else:
+        verdict = FAILS if worse else HOLDS
+        ev = "; ".join(notes) + (f" — not below both on {', '.join(worse)}" if worse else "")
+    return Claim(
+        "X3",
+        "(beyond the paper) Pretraining on mechanical fields with inputs makes zero-shot prediction useful "
+        "where actions matter.",
+        f"median({PRE_MECH}) < median({PERSISTENCE}) and < median({PRE}) zero-shot, each actuated dataset "
+        "(the IP02 rig included)",
+        verdict,
+        ev,
+    )
 
 
 def _control_claim(v: _View, cid: str, ctl: str, base: str, *, smallest: bool) -> Claim:

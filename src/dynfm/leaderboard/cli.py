@@ -33,7 +33,8 @@ import pandas as pd
 from dynfm import __version__
 from dynfm.fileio import atomic_write_text
 from dynfm.harness import load_results
-from dynfm.harness.protocol import Protocol, load_protocol, protocol_loader
+from dynfm.harness.protocol import Protocol
+from dynfm.harness.protocol_files import load_protocol, protocol_loader
 from dynfm.leaderboard import claims as claims_mod
 from dynfm.leaderboard import front_page, tables
 from dynfm.leaderboard import html as html_mod

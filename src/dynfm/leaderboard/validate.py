@@ -33,7 +33,8 @@ from typing import Any
 
 from dynfm import __version__
 from dynfm.fileio import sha256_file
-from dynfm.harness.protocol import Protocol, load_protocol
+from dynfm.harness.protocol import Protocol
+from dynfm.harness.protocol_files import load_protocol
 from dynfm.harness.results_file import RESULTS_FILE, run_key
 from dynfm.harness.run_cell import STATUSES
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from dynfm.data.api import load_dataset
+
 
 def plot_trajectories(
     ts: Any,
@@ -30,7 +32,7 @@ def plot_trajectories(
 
     Returns the matplotlib figure; writes it to ``out`` when given (PNG by suffix).
     """
-    import matplotlib
+    import matplotlib  # heavy; and the backend must be chosen before pyplot is imported
 
     if out is not None:
         matplotlib.use("Agg")
@@ -82,8 +84,6 @@ def plot_trajectories(
 
 
 def cmd_trajectory(args: argparse.Namespace) -> int:
-    from dynfm.data.api import load_dataset
-
     ts = load_dataset(args.dataset, split=args.split, preset=args.preset, progress=not args.quiet)
     out = Path(args.output or f"{args.dataset.split('@')[0]}-{args.split}-trajectories.png")
     title = args.title or f"{ts.dataset} · {args.split} · {min(args.n, len(ts))} of {len(ts)} windows"

@@ -12,16 +12,17 @@ from pathlib import Path
 
 import numpy as np
 
+from dynfm.data.builders.rkhs import simulate_batch, validate_generator
+from dynfm.data.registry import resolve
+from dynfm.systems.rkhs import evaluate
+
 
 def plot_vector_fields(spec: str, out: Path, n: int = 4, seed: int = 0) -> Path:
-    import matplotlib
+    import matplotlib  # heavy; and the backend must be chosen before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dynfm.data.builders.rkhs import simulate_batch, validate_generator
-    from dynfm.data.registry import resolve
-    from dynfm.systems.rkhs import evaluate
 
     cfg = resolve(spec).resolved_config()
     if cfg.get("builder") != "rkhs":

@@ -17,6 +17,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from dynfm.data import download
+from dynfm.data.trajectory import DataError
+
 SPLITS = ("train", "val", "test")
 
 
@@ -61,8 +64,6 @@ class BuildContext:
 
     def fetch(self, url: str, sha256: str) -> Path:
         """A local, checksum-verified copy of an upstream file (mirror first, then download)."""
-        from dynfm.data import download
-
         return download.fetch(url, sha256, cache_dir=self.cache_dir, mirror=self.mirror, offline=self.offline)
 
 
@@ -71,8 +72,6 @@ def as_range(value: Any, field: str, where: str = "config") -> tuple[float, floa
 
     Errors name the file and the field: ``<where>: generator.<field> ...``.
     """
-    from dynfm.data.trajectory import DataError
-
     def is_num(v: Any) -> bool:
         return isinstance(v, (int, float)) and not isinstance(v, bool)
 
