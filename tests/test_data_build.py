@@ -118,7 +118,7 @@ def _old_format(folder: Path) -> None:
     ``upstream`` inside ``generator.config`` (the cause of the small presets' drift), no build.key."""
     import json
 
-    from dynfm.data.build import BUILD_KEY
+    from dynfm.data.build_key import BUILD_KEY
     from dynfm.data.manifest import MANIFEST, dumps
 
     m = json.loads((folder / MANIFEST).read_text())
@@ -131,7 +131,7 @@ def test_a_build_by_older_code_is_rebuilt_not_served(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mirror_dir: Path, capsys: pytest.CaptureFixture
 ) -> None:
     from dynfm.data import api, cache
-    from dynfm.data.build import BUILD_KEY
+    from dynfm.data.build_key import BUILD_KEY
     from dynfm.data.manifest import Manifest
     from dynfm.data.registry import resolve
 
@@ -157,7 +157,7 @@ def test_a_changed_key_rebuilds_and_a_published_manifest_is_served_without_one(
     import json
 
     from dynfm.data import cache
-    from dynfm.data.build import BUILD_KEY, build_key
+    from dynfm.data.build_key import BUILD_KEY, build_key
 
     monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "home"))
     spec = "cartpole-fixed-zero"

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 from dynfm.version import __version__
@@ -18,7 +19,7 @@ if TYPE_CHECKING:
 
 def load_dataset(*args: Any, **kwargs: Any):
     """See `dynfm.data.api.load_dataset`."""
-    # lazy, so that `import dynfm` (and every submodule's import of the package) stays light
+    # local: dynfm.data.api pulls pyarrow; `import dynfm` (and every submodule's import of it) stays light
     from dynfm.data.api import load_dataset as _load
 
     return _load(*args, **kwargs)
@@ -27,11 +28,9 @@ def load_dataset(*args: Any, **kwargs: Any):
 def __getattr__(name: str) -> Any:
     """``dynfm.models``, ``dynfm.TrajectorySet``…, imported on first use (pyarrow, torch are heavy)."""
     if name in ("models", "data", "systems", "harness", "leaderboard", "training"):
-        import importlib
-
         return importlib.import_module(f"dynfm.{name}")
     if name == "TrajectorySet":
-        from dynfm.data.trajectory import TrajectorySet
+        from dynfm.data.trajectory import TrajectorySet  # local: numpy, only on first use of the name
 
         return TrajectorySet
     raise AttributeError(name)

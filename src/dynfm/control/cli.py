@@ -4,8 +4,7 @@
 (fraction, repeat) to ``<results-dir>/<model>/control.jsonl`` (a rerun skips what is recorded);
 ``SPEC`` is ``lqr``, ``oracle`` (MPC with the true plant), a built-in model name or a model file /
 module as for ``dynfm bench run``. ``dynfm control report`` renders the table, the cost-vs-MSE plot
-with the Spearman correlation and the trajectory figure from those files. Imports are lazy so that
-``dynfm --help`` does not pay for torch or python-control.
+with the Spearman correlation and the trajectory figure from those files.
 """
 
 from __future__ import annotations
@@ -13,12 +12,16 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+from pathlib import Path
+
+from dynfm.control.protocol import builtin_control_protocols, load_control_protocol
+from dynfm.control.records import validate_control_folder, validate_file
+from dynfm.control.report import build_report, markdown
+from dynfm.control.track import run_control
+from dynfm.models.registry import BUILTINS
 
 
 def _catalog() -> str:
-    from dynfm.control.protocol import builtin_control_protocols
-    from dynfm.models.registry import BUILTINS
-
     return textwrap.fill(
         "controllers: lqr (reference), oracle (MPC with the true plant, reference), or MPC with any model: "
         f"{', '.join(BUILTINS)}, path/to/model.py:Class, package.module:Class. "
@@ -28,10 +31,6 @@ def _catalog() -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dynfm.control.protocol import load_control_protocol
-    from dynfm.control.report import markdown
-    from dynfm.control.track import run_control
-
     proto = load_control_protocol(args.protocol)
 
     def say(msg: str) -> None:
@@ -47,11 +46,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from dynfm.control.records import validate_control_folder
-    from dynfm.control.report import build_report
-
     good, errs = validate_control_folder(args.results_dir)
     for e in errs:
         print(f"refused: {e}", file=sys.stderr)
@@ -67,10 +61,6 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from dynfm.control.records import validate_control_folder, validate_file
-
     p = Path(args.path)
     good, errs = validate_file(p) if p.is_file() else validate_control_folder(p)
     for e in errs:

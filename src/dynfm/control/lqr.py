@@ -34,7 +34,7 @@ def linearize(task: Task, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
 
 def _control() -> Any:
     try:
-        import control
+        import control  # local: python-control is an optional extra ([control]), needed by LQR only
     except ImportError as exc:  # pragma: no cover - the extra is part of [dev]
         raise RuntimeError(
             "the LQR reference needs python-control: pip install -c constraints.txt -e '.[control]'"

@@ -53,6 +53,7 @@ import yaml
 
 from dynfm.control.mpc import MPPIConfig
 from dynfm.control.tasks import ControlConfigError, Task, field_error, parse_task
+from dynfm.data import registry
 
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 DATASET_RE = re.compile(r"^[a-z0-9][a-z0-9-]*@v[0-9]+$")
@@ -130,8 +131,6 @@ def parse_control_protocol(raw: Any, where: str, dataset_config: dict[str, Any] 
     c = _int(raw, "c", where, 32, 1)
     m = _int(raw, "m", where, 32, 1)
     if dataset_config is None:
-        from dynfm.data import registry
-
         try:
             dataset_config = registry.resolve(did).resolved_config(preset)
         except (KeyError, ValueError, FileNotFoundError) as exc:

@@ -17,7 +17,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from dynfm.control.protocol import load_control_protocol
 from dynfm.control.tasks import TASKS
+from dynfm.data import registry
 
 STATUSES = ("ok", "failed")
 CONTROLLERS = ("mpc", "lqr")
@@ -122,8 +124,6 @@ def validate_record(rec: Any, where: str) -> list[str]:
 
 def published_sha256(dataset: str, preset: str | None) -> str | None:
     """sha256 of the published manifest of a dataset (preset), or None when it is not published."""
-    from dynfm.data import registry
-
     try:
         path = registry.resolve(dataset).published_manifest_for(preset)
     except (KeyError, ValueError, FileNotFoundError):
@@ -138,8 +138,6 @@ def validate_file(
     current_sha: Callable[[str, str | None], str | None] | None = None,
 ) -> tuple[list[dict[str, Any]], list[str]]:
     """``(good records, problems)`` of one control.jsonl, checked against the current protocols and manifests."""
-    from dynfm.control.protocol import load_control_protocol
-
     path = Path(path)
     load = protocol_loader or load_control_protocol
     sha_of = current_sha or published_sha256

@@ -12,6 +12,7 @@ Outputs (written atomically: temp file + rename): ``control.md``, ``cost_vs_mse.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import Any
@@ -46,7 +47,7 @@ def spearman(records: list[dict[str, Any]]) -> tuple[float | None, float | None,
     pts = cost_mse_points(records)
     if len(pts) < 3:
         return None, None, len(pts)
-    from scipy.stats import spearmanr
+    from scipy.stats import spearmanr  # local: scipy.stats is heavy and only the report's ρ needs it
 
     res = spearmanr([p[1] for p in pts], [p[2] for p in pts])
     return float(res.statistic), float(res.pvalue), len(pts)
@@ -101,8 +102,6 @@ def markdown(records: list[dict[str, Any]], protocol: str | None = None) -> str:
 
 
 def _save_fig(fig: Any, path: Path) -> None:
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     atomic_write_bytes(path, buf.getvalue())
@@ -113,7 +112,7 @@ def plot_cost_vs_mse(records: list[dict[str, Any]], path: Path) -> bool:
     pts = cost_mse_points(records)
     if not pts:
         return False
-    import matplotlib
+    import matplotlib  # local: heavy, and the Agg backend must be set before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -147,7 +146,7 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
             chosen[key] = r
     if not chosen:
         return False
-    import matplotlib
+    import matplotlib  # local: heavy, and the Agg backend must be set before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from dynfm.data import registry
 from dynfm.systems.cartpole import PHYSICAL, CartPoleParams, rk4_step
 
 TASKS = ("balance", "swingup")
@@ -250,7 +251,5 @@ def parse_task(raw: Any, dataset_cfg: Mapping[str, Any], where: str, fld: str = 
 
 def task_for_dataset(name: str = "balance", dataset: str = "cartpole-random-pink@v1", **overrides: Any) -> Task:
     """A task on a registered dataset's nominal cart-pole (what the tests and notebooks use)."""
-    from dynfm.data import registry
-
     cfg = registry.resolve(dataset).resolved_config(None)
     return parse_task({"name": name, **overrides}, cfg, where=f"task_for_dataset({dataset!r})")

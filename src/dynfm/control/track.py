@@ -43,7 +43,14 @@ from typing import Any
 import numpy as np
 
 from dynfm.control.episode import Controller, EpisodeResult, run_episode
+from dynfm.control.lqr import LQRController
+from dynfm.control.mpc import MPPIController
+from dynfm.control.oracle import SimulatorPredictor
 from dynfm.control.protocol import ControlProtocol
+from dynfm.data import registry
+from dynfm.data.api import load_dataset
+from dynfm.harness import ResultsFile, resolve_model, score
+from dynfm.models import get
 from dynfm.version import __version__
 
 CONTROL_FILE = "control.jsonl"
@@ -64,8 +71,6 @@ def host() -> str:
 
 
 def _load(spec: str, split: str, **kw: Any) -> Any:
-    from dynfm.data.api import load_dataset
-
     return load_dataset(spec, split=split, progress=False, **kw)
 
 
@@ -75,8 +80,6 @@ def dataset_sha256(ts: Any, spec: str, preset: str | None) -> str | None:
     if sha:
         return str(sha)
     try:
-        from dynfm.data import registry
-
         path = registry.resolve(spec).published_manifest_for(preset)
         return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else None
     except (KeyError, ValueError, FileNotFoundError):
@@ -97,10 +100,6 @@ class Built:
 
 def build_controller(spec: str, protocol: ControlProtocol) -> Built:
     """``lqr`` / ``oracle`` / a model spec → an unfitted `Built` (the model is fitted by `run_control`)."""
-    from dynfm.control.lqr import LQRController
-    from dynfm.control.mpc import MPPIController
-    from dynfm.control.oracle import SimulatorPredictor
-
     task = protocol.task
     if spec == "lqr":
         return Built(LQRController(task), "lqr", "reference", None, True, "lqr")
@@ -108,8 +107,6 @@ def build_controller(spec: str, protocol: ControlProtocol) -> Built:
         model = SimulatorPredictor(task)
         ctl = MPPIController(model, task, protocol.mpc, c=protocol.c, m=protocol.m, model_name="oracle")
         return Built(ctl, "oracle", "reference", model, True, "oracle (dynfm.control.oracle.SimulatorPredictor)")
-    from dynfm.harness import resolve_model
-
     ms = resolve_model(spec)
     opts = ms.budget(protocol, ms.name)  # type: ignore[arg-type] - reads .budget() and .path only
     model = ms.build(opts)
@@ -121,16 +118,12 @@ def open_loop_mse(
     model: Any, protocol: ControlProtocol, data: Any, *, oracle: bool = False
 ) -> dict[str, Any]:
     """The fitted model's open-loop MSE on the protocol's first windows of ``data`` (batches of 256)."""
-    from dynfm.harness import score
-
     n = min(len(data), protocol.open_loop_windows)
     xc, uc, uf, xf = (a[:n] for a in data.windows(protocol.c, protocol.m))
     preds = []
     for s in range(0, n, 256):
         e = min(n, s + 256)
         if oracle:
-            from dynfm.models import get
-
             preds.append(get("oracle").predict(xc[s:e], uc[s:e], uf[s:e], params=list(data.params[s:e])))
         else:
             preds.append(model.predict(xc[s:e].copy(), uc[s:e].copy(), uf[s:e].copy()))
@@ -212,8 +205,6 @@ def run_control(
     build: Callable[[str, ControlProtocol], Built] = build_controller,
 ) -> list[dict[str, Any]]:
     """Run (or resume) one model's control cells; returns the records written by this call."""
-    from dynfm.harness import ResultsFile
-
     say = progress or (lambda s: None)
     load = loader or _load
     results_dir = Path(results_dir)

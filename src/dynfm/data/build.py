@@ -14,24 +14,13 @@ What is the same for every dataset lives here, so builders stay small:
 Because every shard depends only on (config, seed) and ids only on plan order, a resumed build
 ends with the same bytes — and the same manifest — as an uninterrupted one.
 
-**The cache key.** A built folder is reused only while its ``build.key`` matches `build_key`:
-the resolved config (upstream files and preset included), the dynfm version, the versions of
-numpy, scipy and pyarrow, and the sha256 of the source of every dynfm module the build runs
-(the pipeline, the builder and what they import). Keying on the folder name alone
-(``<id>/<version>+<preset>``) let a code change go unnoticed: the ``small`` presets of the
-recorded datasets were built before the manifest stopped repeating ``upstream`` inside
-``generator.config``, kept being served from the cache, and results recorded on them named
-manifests that no fresh build reproduces. A cached manifest equal to the published one is the
-published version by definition and is always served (its key is refreshed).
+**The cache key.** A built folder is reused only while its ``build.key`` matches
+`dynfm.data.build_key.build_key` (the config, the versions and the code; see that module).
 """
 
 from __future__ import annotations
 
-import ast
-import functools
 import hashlib
-import importlib.metadata
-import importlib.util
 import json
 import shutil
 import sys
@@ -42,134 +31,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from dynfm.data import cache, parquet
+from dynfm.data.build_key import BUILD_KEY, build_key, key_digest, read_key, stale_reason, write_key
 from dynfm.data.builders import BuildContext, ShardSpec, get_builder
 from dynfm.data.manifest import MANIFEST, Manifest, compact_ids, fraction_key
 from dynfm.data.ray_engine import run_on_ray
 from dynfm.data.registry import DatasetDef, resolve
 from dynfm.data.shards import part_ok, run_shard
 from dynfm.data.trajectory import DataError
-from dynfm.fileio import atomic_write_text, sha256_file
+from dynfm.fileio import sha256_file
 from dynfm.version import __version__
 
 PARTS = ".parts"
-BUILD_KEY = "build.key"
-# The modules of the pipeline itself; the builder's module (and what it imports) is added per builder.
-PIPELINE_MODULES = ("dynfm.data.build", "dynfm.data.builders")
-# Third-party packages whose version may change the bytes (Parquet writer, floating point, filters).
-BYTE_LIBRARIES = ("numpy", "pyarrow", "scipy")
-
-
 def fingerprint(cfg: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def _module_file(name: str) -> Path | None:
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError):
-        return None
-    return Path(spec.origin) if spec and spec.origin and spec.origin.endswith(".py") else None
-
-
-def _dynfm_imports(path: Path, package: str) -> set[str]:
-    """Every ``dynfm.*`` module a source file imports, lazy imports inside functions included."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    out: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out |= {a.name for a in node.names if a.name.startswith("dynfm")}
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:  # relative import: resolve against the importing package
-                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join([*parts, base] if base else parts)
-            if not base.startswith("dynfm"):
-                continue
-            out.add(base)
-            for a in node.names:  # `from dynfm.data import parquet` imports a module
-                if _module_file(f"{base}.{a.name}") is not None:
-                    out.add(f"{base}.{a.name}")
-    return out
-
-
-def builder_modules(name: str) -> tuple[str, ...]:
-    """The dynfm modules that define a builder class and its bases (a rig subclasses `recordings`)."""
-    cls = type(get_builder(name))
-    return tuple(sorted({c.__module__ for c in cls.__mro__ if c.__module__.startswith("dynfm")}))
-
-
-@functools.cache
-def code_digest(roots: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
-    """sha256 over the source of every dynfm module a build with this builder runs; and their names.
-
-    The closure of imports (found by parsing the source, so imports inside functions count) from
-    the pipeline and the builder's module. Cached per process: the code does not change under a
-    running build.
-    """
-    todo, seen, files = [*PIPELINE_MODULES, *roots], set(), {}
-    while todo:
-        name = todo.pop()
-        if name in seen:
-            continue
-        seen.add(name)
-        path = _module_file(name)
-        if path is None:
-            continue
-        files[name] = path
-        pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        todo += sorted(_dynfm_imports(path, pkg) - seen)
-    h = hashlib.sha256()
-    for name in sorted(files):
-        h.update(name.encode() + b"\0" + files[name].read_bytes() + b"\0")
-    return h.hexdigest(), tuple(sorted(files))
-
-
-def _library_versions() -> dict[str, str]:
-    out = {}
-    for lib in BYTE_LIBRARIES:
-        try:
-            out[lib] = importlib.metadata.version(lib)
-        except importlib.metadata.PackageNotFoundError:
-            out[lib] = "absent"
-    return out
-
-
-def build_key(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Everything that decides the bytes of a build (see the module docstring), as a JSON object."""
-    digest, modules = code_digest(builder_modules(cfg["builder"]))
-    return {
-        "config_sha256": hashlib.sha256(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest(),
-        "dynfm_version": __version__,
-        "libraries": _library_versions(),
-        "code_sha256": digest,
-        "code_modules": list(modules),
-    }
-
-
-def _key_digest(key: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
-
-
-def _read_key(folder: Path) -> dict[str, Any] | None:
-    try:
-        data = json.loads((folder / BUILD_KEY).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
-def _write_key(folder: Path, key: dict[str, Any]) -> None:
-    atomic_write_text(folder / BUILD_KEY, json.dumps(key, sort_keys=True, indent=1) + "\n")
-
-
-def stale_reason(old: dict[str, Any] | None, new: dict[str, Any]) -> str:
-    """Which part of the key changed, in words (for the rebuild message)."""
-    if old is None:
-        return "it has no build.key (built by an older dynfm)"
-    what = [k.replace("_sha256", "").replace("_", " ") for k in new if k != "code_modules" and old.get(k) != new[k]]
-    return "changed: " + (", ".join(what) or "the key format")
 
 
 def published_manifest(d: DatasetDef, preset: str | None) -> Path:
@@ -187,14 +64,14 @@ def cached_manifest(d: DatasetDef, preset: str | None, cfg: dict[str, Any] | Non
         return None
     cfg = cfg if cfg is not None else d.resolved_config(preset)
     key = build_key(cfg)
-    old = _read_key(out)
-    if old is not None and _key_digest(old) == _key_digest(key):
+    old = read_key(out)
+    if old is not None and key_digest(old) == key_digest(key):
         return Manifest.load(out / MANIFEST)
     pub = published_manifest(d, preset)
     if pub.exists():
         m = Manifest.load(out / MANIFEST)
         if m.sha256 == Manifest.load(pub).sha256:
-            _write_key(out, key)
+            write_key(out, key)
             return m
     return None
 
@@ -216,8 +93,6 @@ def validate_common(cfg: dict[str, Any], where: str) -> None:
 
 
 def _progress(total: int, desc: str, enabled: bool):
-    from tqdm.auto import tqdm
-
     return tqdm(total=total, desc=desc, unit="shard", disable=not enabled, file=sys.stderr, leave=False)
 
 
@@ -422,7 +297,7 @@ def build_dataset(
         if (out / MANIFEST).exists():
             print(
                 f"dynfm: rebuilding {d.spec}{'+' + preset if preset else ''} in {out}: the cached build is stale "
-                f"({stale_reason(_read_key(out), build_key(cfg))})",
+                f"({stale_reason(read_key(out), build_key(cfg))})",
                 file=sys.stderr,
             )
     key = build_key(cfg)
@@ -438,7 +313,7 @@ def build_dataset(
     parts.mkdir(parents=True, exist_ok=True)
     (out / BUILD_KEY).unlink(missing_ok=True)  # written again only once the new manifest is saved
     fp_file = parts / "config.fingerprint"
-    fp = _key_digest(key)  # parts of another config or another code never mix with these
+    fp = key_digest(key)  # parts of another config or another code never mix with these
     if fp_file.exists() and fp_file.read_text().strip() != fp:
         shutil.rmtree(parts)
         parts.mkdir(parents=True)
@@ -446,7 +321,7 @@ def build_dataset(
     todo = [s for s in plan if not part_ok(parts / f"{s.key}.parquet")]
     _run_all(todo, cfg["builder"], cfg, ctx, parts, workers, engine, progress)
     manifest = finalize(d, cfg, plan, out, ctx)
-    _write_key(out, key)
+    write_key(out, key)
     pub = published_manifest(d, preset)
     if pub.exists():
         published = Manifest.load(pub)

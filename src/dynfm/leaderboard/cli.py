@@ -31,6 +31,8 @@ from typing import Any
 import pandas as pd
 
 from dynfm import __version__
+from dynfm.data import registry
+from dynfm.data.cache import home
 from dynfm.fileio import atomic_write_text
 from dynfm.harness import load_results
 from dynfm.harness.protocol import Protocol
@@ -98,8 +100,6 @@ def _proto_order(names: set[str]) -> list[str]:
 
 def _state_names(dataset_key: str) -> list[str] | None:
     try:
-        from dynfm.data import registry
-
         return list(registry.resolve(dataset_key.split("+")[0]).config["schema"]["state_names"])
     except Exception:  # noqa: BLE001 - a label is a nicety, never a reason to fail
         return None
@@ -123,8 +123,6 @@ def portable(text: str, results_dir: str | Path) -> str:
     """``text`` with every path made relative: to the results folder (``lr/results.jsonl``), the
     checkout (``datasets/x/v1/manifest.json``), ``$DYNFM_HOME`` or ``~``; any other absolute path is
     cut to ``…/name``. A board is published; the layout of the machine that built it is not."""
-    from dynfm.data.cache import home
-
     roots: list[tuple[str, str]] = []
     for root, to in (
         (Path(results_dir), ""),

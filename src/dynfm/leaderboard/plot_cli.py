@@ -16,6 +16,7 @@ from dynfm.harness import load_results
 from dynfm.harness.results_file import RESULTS_FILE
 from dynfm.harness.submission import FILENAME, SubmissionError, load_submission
 from dynfm.leaderboard import plots, tables
+from dynfm.leaderboard.cli import PROTOCOL_ORDER
 from dynfm.leaderboard.validate import find_submissions
 
 
@@ -39,8 +40,6 @@ def load_runs(dirs: list[str | Path]) -> tuple[pd.DataFrame, dict[str, tuple[str
 
 
 def _order(protocol: str) -> int:
-    from dynfm.leaderboard.cli import PROTOCOL_ORDER
-
     return PROTOCOL_ORDER.index(protocol) if protocol in PROTOCOL_ORDER else len(PROTOCOL_ORDER)
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from dynfm import __version__
+from dynfm.data import registry
 from dynfm.fileio import sha256_file
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.protocol_files import load_protocol
@@ -135,8 +136,6 @@ def published_sha256(spec: str, preset: str | None) -> str | None:
 
     Validation compares records with what the repository publishes, never with a local build:
     it needs no data, and it cannot be fooled by a stale cache."""
-    from dynfm.data import registry
-
     try:
         path = registry.resolve(spec).published_manifest_for(preset)
     except (FileNotFoundError, KeyError, ValueError):
@@ -145,8 +144,6 @@ def published_sha256(spec: str, preset: str | None) -> str | None:
 
 
 def _published_path(spec: str, preset: str | None) -> str:
-    from dynfm.data import registry
-
     try:
         return str(registry.resolve(spec).published_manifest_for(preset))
     except (FileNotFoundError, KeyError, ValueError):
