@@ -44,7 +44,7 @@ bench: $(STAMP)
 # is appended as it finishes, so an interrupted `make publish` resumes where it stopped. Run
 # nothing else meanwhile: the trained models' budgets are wall-clock seconds.
 # PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test checks it).
-PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fnn st fm-ft fm-ft-control
+PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fm-pre-mech fnn st fm-ft fm-ft-control
 BUDGET_MODELS ?= fm-ft st fnn lr fm-pre persistence
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)

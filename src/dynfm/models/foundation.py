@@ -157,7 +157,7 @@ class FMPretrainedMech(FMPretrained):
     """
 
     name = "fm-pre-mech"
-    published = False  # not on the committed leaderboard yet
+    published = True
     pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
     release = "fm-pre-mech"
 

@@ -83,8 +83,13 @@ def render(folder: str | Path) -> str:
         best_step = info.get("best_step")
         pts = ", ".join(f"**{v:.3f}**" if s == best_step else f"{v:.3f}" for s, v in curve)
         every = curve[1][0] - curve[0][0] if len(curve) > 1 else curve[0][0]
+        metric = (
+            "the benchmark's MSE in the corpus's units"
+            if (info.get("train_config") or {}).get("val_metric") == "mse"
+            else "horizon loss, context-normalized"
+        )
         lines.append(
-            f"Validation loss of the last stage (horizon loss, c = 32, m = 32, context-normalized, every "
+            f"Validation loss of the last stage ({metric}, c = 32, m = 32, every "
             f"{every} steps): {pts}. Kept: {info.get('weights', 'best validation')} (step {best_step})."
         )
         lines.append("")

@@ -1,0 +1,9 @@
+name: fm-pre-mech
+kind: zero-shot
+pretraining_data:
+- rkhs-pretrain
+- rkhs-mech
+trained_on_eval_data: false
+n_params: 3355680
+code: dynfm built-in `fm-pre-mech`
+notes: ''
