@@ -45,3 +45,10 @@ def definitions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("DYNFM_BUILTIN_DATASETS", str(root))
     monkeypatch.delenv("DYNFM_DATASETS", raising=False)
     return root
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Run the Ray tests last: an in-process Ray instance leaves gRPC threads behind after
+    ``ray.shutdown()``, and a process forked after that (the local engine forks one per run) can
+    die in gRPC's fork handlers (seen as runs "killed by signal 11" in later runner tests)."""
+    items.sort(key=lambda item: "test_harness_ray.py" in item.nodeid)  # stable: the rest keep their order
