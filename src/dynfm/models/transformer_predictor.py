@@ -9,6 +9,8 @@ trainer (`dynfm.training.trainer.train`). The models differ in where the weights
 
 from __future__ import annotations
 
+import copy
+import warnings
 from collections.abc import Callable
 from dataclasses import fields
 from typing import Any
@@ -233,11 +235,9 @@ class TransformerPredictor(BuiltinModel):
         if self.predict_precision != "int8":
             return self.model
         if self._quantized is None:
-            import copy
-            import warnings
-
             with warnings.catch_warnings():  # torch.ao.quantization's deprecation notice
                 warnings.simplefilter("ignore")
+                # imported here: torch.ao warns on import, and only int8 prediction needs it
                 from torch.ao.quantization import quantize_dynamic
 
                 self._quantized = quantize_dynamic(copy.deepcopy(self.model).eval(), {torch.nn.Linear}, torch.qint8)
@@ -246,8 +246,6 @@ class TransformerPredictor(BuiltinModel):
     def _jit_net(self, feats: torch.Tensor) -> Any:
         key = tuple(feats.shape)
         if key not in self._traced:
-            import warnings
-
             # torch.jit is deprecated in favour of torch.compile, but it is still the fastest batch-1
             # path on CPU that needs no 20 s inductor compile (perf/bench_models.py compares).
             with torch.no_grad(), warnings.catch_warnings():
