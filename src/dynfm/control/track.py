@@ -31,8 +31,6 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
-import os
-import platform
 import sys
 import time
 from collections.abc import Callable
@@ -50,6 +48,7 @@ from dynfm.control.protocol import ControlProtocol
 from dynfm.data import registry
 from dynfm.data.api import load_dataset
 from dynfm.harness import ResultsFile, resolve_model, score
+from dynfm.harness.run_cell import cpu_name
 from dynfm.models import get
 from dynfm.version import __version__
 
@@ -57,17 +56,6 @@ CONTROL_FILE = "control.jsonl"
 REFERENCE_CONTROLLERS = ("lqr", "oracle")
 
 
-def host() -> str:
-    """CPU model × logical cores (and the GPU if torch has one initialized): where the latency was measured."""
-    name = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{name or platform.processor() or platform.machine()} x{os.cpu_count()}"
 
 
 def _load(spec: str, split: str, **kw: Any) -> Any:
@@ -315,5 +303,5 @@ def _base_record(built: Built, protocol: ControlProtocol, fraction: float, repea
         "status": "ok",
         "error": None,
         "dynfm_version": __version__,
-        "host": host(),
+        "host": cpu_name(),  # the runner's: the CPU model × logical cores
     }
