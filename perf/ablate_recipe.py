@@ -2,6 +2,7 @@
 
     .venv/bin/python perf/ablate_recipe.py [--size st|fm] [--steps 300] [--variants r1 steps ...]
         [--datasets cartpole-fixed-zero@v1 ...] [--fraction 0.02] [--n 500] [--threads 1] [--out FILE]
+        [--batch-size 16] [--val-every 50]   (overrides for every variant: the protocol's fine-tuning budget)
 
 Each variant changes one thing of the first recipe (``r1``), or all of them (``r2``); every variant
 is fitted on the protocol's training subset (fraction, repeat 0) and its validation split, then
@@ -59,6 +60,7 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         "r2": ({**base, **sched, **mse, **ctx}, arch_all, True),
         "r2-lr3e-4": ({**base, **sched, **mse, **ctx, "lr": 3e-4}, arch_all, True),
         "r2-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, arch_all, True),
+        "r2-fm-lr1e-4": ({**base, **sched, **mse, **ctx, "lr": 1e-4}, {}, True),
         "r2-fm-lr3e-4": ({**base, **sched, **mse, **ctx, "lr": 3e-4}, {}, True),
         "r2-fm-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {}, True),
     }
@@ -105,6 +107,8 @@ def main() -> None:
     ap.add_argument("--size", choices=["st", "fm"], default="st")
     ap.add_argument("--steps", type=int, default=300, help="optimizer steps per fit (the same for every variant)")
     ap.add_argument("--variants", nargs="+", default=None)
+    ap.add_argument("--batch-size", type=int, default=None, help="override every variant's batch size")
+    ap.add_argument("--val-every", type=int, default=None, help="override every variant's validation interval")
     ap.add_argument("--datasets", nargs="+", default=list(DATASETS))
     ap.add_argument("--fraction", type=float, default=0.02)
     ap.add_argument("--n", type=int, default=500, help="validation windows per dataset (first N)")
@@ -128,9 +132,7 @@ def main() -> None:
     unknown = sorted(set(names) - set(table))
     if unknown:
         raise SystemExit(f"unknown variants {unknown}; known: {', '.join(table)}")
-    print(
-        f"{'variant':<14}{'dataset':<26}{'val MSE':>10}{'step-0':>10}{'persist.':>10}{'steps':>7}{'s':>7}{'AR':>10}"
-    )
+    print(f"{'variant':<14}{'dataset':<26}{'val MSE':>10}{'step-0':>10}{'persist.':>10}{'steps':>7}{'s':>7}{'AR':>10}")
     for ds in args.datasets:
         train = dynfm.load_dataset(ds, split="train", fraction=args.fraction, repeat=0, progress=False)
         val = dynfm.load_dataset(ds, split="val", progress=False)
@@ -138,6 +140,8 @@ def main() -> None:
         p_mse, p0 = mse_of(np.repeat(xc[:, -1:], xf.shape[1], axis=1), xf)
         for name in names:
             train_kw, arch, std = table[name]
+            train_kw = {**train_kw, **({"batch_size": args.batch_size} if args.batch_size else {})}
+            train_kw = {**train_kw, **({"val_every": args.val_every} if args.val_every else {})}
             if args.size == "st":
                 model = SmallTransformer(model_overrides=arch, standardize=std, **train_kw)
             else:

@@ -165,11 +165,11 @@ def int8_accuracy(n: int) -> None:
     from dynfm import models
 
     try:
-        fp32 = models.get("fm-pre", batch_size=256)
+        fp32 = models.get("fm-pre", predict_batch_size=256)
     except FileNotFoundError as exc:
         print(f"int8 accuracy: skipped ({exc})")
         return
-    int8 = models.get("fm-pre", batch_size=256, predict_precision="int8")
+    int8 = models.get("fm-pre", predict_batch_size=256, predict_precision="int8")
     for ds in ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1"):
         val = dynfm.load_dataset(ds, split="val", progress=False)
         xc, uc, uf, xf = (a[:n] for a in val.windows(32, 32))

@@ -44,12 +44,12 @@ def main() -> None:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    preds = {name: models.get(name, batch_size=256) for name in args.models}
+    preds = {name: models.get(name) for name in args.models}
     for item in args.checkpoint:
         label, _, folder = item.partition("=")
         if not folder:
             raise SystemExit(f"--checkpoint {item!r}: expected LABEL=DIR")
-        preds[label] = models.get("fm-pre", checkpoint=folder, batch_size=256)
+        preds[label] = models.get("fm-pre", checkpoint=folder, predict_batch_size=256)
     preds["persistence"] = models.get("persistence")
     for name, m in preds.items():
         sha = getattr(m, "checkpoint_sha256", None)

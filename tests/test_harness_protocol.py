@@ -19,7 +19,10 @@ from test_harness_toys import protocol_yaml, write_protocol
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("name", ["smoke", "quick", "paper", "ip02-fewshot", "ft-budget"])
+SHIPPED = ["smoke", "quick", "paper", "ip02-fewshot", "ft-budget", "quick-steps", "ip02-fewshot-steps"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_protocols_load(name: str) -> None:
     p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
     assert p.name == name and p.c == 32 and p.m == 32 and len(p.sha256) == 64
@@ -239,3 +242,36 @@ def test_ip02_fewshot_protocol_uses_the_fewshot_splits() -> None:
     (d,) = p.datasets
     assert d.id == "cartpole-ip02-hw@v1" and d.fractions == (1.0,)
     assert (d.train_split, d.val_split, d.test_split) == ("fewshot-train", "fewshot-train", "fewshot-test")
+
+
+def test_published_protocols_never_change_their_bytes() -> None:
+    """benchmark/SHA256SUMS pins every committed protocol file: results name a protocol by its hash,
+    so a published protocol is never edited — a new budget is a new file with a new name."""
+    import hashlib
+
+    pins = {}
+    for line in (REPO / "benchmark" / "SHA256SUMS").read_text().splitlines():
+        digest, name = line.split(maxsplit=1)
+        pins[name] = digest
+    files = sorted(str(p.relative_to(REPO / "benchmark")) for p in (REPO / "benchmark").rglob("*.yaml"))
+    assert sorted(pins) == files, "benchmark/SHA256SUMS must list exactly the committed protocol files"
+    for name in files:
+        got = hashlib.sha256((REPO / "benchmark" / name).read_bytes()).hexdigest()
+        assert got == pins[name], f"benchmark/{name} changed its bytes after publication (pinned {pins[name][:12]}…)"
+
+
+@pytest.mark.parametrize("name", ["quick-steps", "ip02-fewshot-steps"])
+def test_step_protocols_give_st_and_every_fine_tuned_transformer_the_same_steps(name: str) -> None:
+    """The step-budgeted protocols: st and the fine-tuned transformers run the same optimizer steps
+    of the same batch, fnn a step cap; the clock is only a guard, never the budget."""
+    from dynfm.harness.plan import fit_steps
+
+    p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
+    transformers = ["st", "fm-ft", "fm-ft-mech"]
+    planned = {m: fit_steps(m, 41, p.budget(m), traj_len=64) for m in transformers}
+    assert len(set(planned.values())) == 1 and planned["st"] >= 100, planned
+    assert len({p.budget(m)["batch_size"] for m in transformers}) == 1
+    for m in [*transformers, "fnn", "fnn-paper"]:
+        b = p.budget(m)
+        assert b.get("max_steps", b.get("steps")) is not None, f"{m} has no step budget in {name}"
+        assert float(b["max_seconds"]) < p.fit_timeout_s, f"{m}: the guard must end a fit before the harness's timeout"

@@ -133,6 +133,33 @@ def test_grown_network_computes_what_the_old_one_did() -> None:
         other.load_grown(old.state_dict(), TINY)
 
 
+def test_context_fit_is_causal_reads_the_inputs_and_grows_from_the_second_recipe() -> None:
+    """The in-context least-squares feature: fitted on context pairs only (horizon states cannot
+    reach it), driven by the horizon's inputs (flipping them moves the feature), one-step exact on
+    a linear system; a second-recipe network grown with it computes what it did before."""
+    torch.manual_seed(0)
+    fit_cfg = TransformerConfig(**{**TINY_R2.to_dict(), "context_fit": True})
+    d = damped_oscillators(8, 64, d_x=2, driven=True, seed=3)
+    x, u = torch.from_numpy(d.x).float(), torch.from_numpy(d.u).float()
+    w = build_features(x, u, 32, fit_cfg)
+    assert w.feats.shape[-1] == fit_cfg.d_in == TINY_R2.d_in + fit_cfg.max_dx
+    poisoned = x.clone()
+    poisoned[:, 32:] = 1e6
+    assert torch.equal(build_features(poisoned, u, 32, fit_cfg).feats, w.feats)
+    flipped = u.clone()
+    flipped[:, 40:] *= -1
+    moved = (build_features(x, flipped, 32, fit_cfg).feats - w.feats)[..., -fit_cfg.max_dx :].abs()
+    assert moved[:, 41:].max() > 10 * moved[:, :32].max()
+    fit = w.feats[:, :31, -fit_cfg.max_dx :][..., :2]
+    one_step, stay = ((fit - w.x_norm[:, 1:32, :2]) ** 2).mean(), ((w.x_norm[:, :31, :2] - w.x_norm[:, 1:32, :2]) ** 2).mean()
+    assert one_step < 0.05 * stay
+    old = DynTransformer(TINY_R2).eval()
+    grown = DynTransformer(fit_cfg).eval()
+    grown.load_grown(old.state_dict(), TINY_R2)
+    xc, uc, uf = _windows()
+    assert torch.allclose(forecast(grown, xc, uc, uf), forecast(old, xc, uc, uf), atol=1e-5)
+
+
 # ----------------------------------------------------------------------------- the loop
 
 
@@ -241,6 +268,9 @@ def test_fine_tuning_from_a_first_recipe_checkpoint_records_the_fit(tmp_path: Pa
                      val_every=5, precision="fp32", standardize=True, val_metric="mse", loss_units="data")
     ft.fit(tr, va, seed=1)
     assert ft.fit_info()["steps"] == 5
+    # `batch_size` is the training batch (a protocol budget's name for it), never the predict chunk
+    t = min(int(ft.train_kwargs.get("seq_len", 64)), tr.x.shape[1])
+    assert ft.fit_info()["tokens"] == 5 * 8 * t and ft.predict_batch_size == 256
     json.dumps(ft.fit_info())  # the record field is JSON
 
 

@@ -70,14 +70,23 @@ def fit_steps(model: str, n_train: int, budget: dict[str, Any], *, traj_len: int
     return catalog.entry(model).planned_fit_steps(n_train, budget, traj_len=traj_len) or 0
 
 
-def seconds_per_step(model: str, device: str, steps: int = 4) -> float:
-    """Median wall time of one real training step of the model's own network (its class builds the step)."""
-    from dynfm.training.step import seconds_per_step as time_step  # torch: only when timing is asked for
+def seconds_per_step(model: str, device: str, budget: dict[str, Any] | None = None, steps: int = 4) -> float:
+    """Median wall time of one real training step of the model's own network at ``budget``'s batch size
+    (its class builds the step), on one torch thread: the harness gives each of a 2-core box's two
+    workers one thread."""
+    import torch  # only when timing is asked for
 
-    step = catalog.builtin_class(model).training_step(device)
-    if step is None:
-        raise ValueError(f"{model}: trains by no optimizer steps; nothing to time")
-    return time_step(step, device, steps)
+    from dynfm.training.step import seconds_per_step as time_step
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        step = catalog.builtin_class(model).training_step(device, budget)
+        if step is None:
+            raise ValueError(f"{model}: trains by no optimizer steps; nothing to time")
+        return time_step(step, device, steps)
+    finally:
+        torch.set_num_threads(before)
 
 
 def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_steps: bool = True) -> list[ModelPlan]:
@@ -89,7 +98,7 @@ def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_ste
         budget = protocol.budget(model)
         trains = entry.trains_by_steps
         steps, fits, capped = 0, 0, 0.0
-        sps = seconds_per_step(model, device) if (trains and time_steps) else None
+        sps = seconds_per_step(model, device, budget) if (trains and time_steps) else None
         for d, f, r in cells:
             if f == 0:
                 continue

@@ -57,8 +57,9 @@ class BuiltinModel:
         return None
 
     @classmethod
-    def training_step(cls, device: str) -> Callable[[], None] | None:
-        """A closure running one real training step on ``device``, to time it; ``None``: no steps."""
+    def training_step(cls, device: str, budget: dict[str, Any] | None = None) -> Callable[[], None] | None:
+        """A closure running one real training step on ``device`` at ``budget``'s batch size, to time it;
+        ``None``: no steps."""
         return None
 
 

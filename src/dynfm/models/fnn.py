@@ -88,9 +88,10 @@ class FNN(BuiltinModel):
         return planned if kw.get("max_steps") is None else min(planned, int(kw["max_steps"]))
 
     @classmethod
-    def training_step(cls, device: str) -> Callable[[], None] | None:
-        """One Adam step of the default network on cart-pole shapes (d_x 4, d_u 1), a batch of ``batch_size``."""
-        model = cls()
+    def training_step(cls, device: str, budget: dict[str, Any] | None = None) -> Callable[[], None] | None:
+        """One Adam step of the network on cart-pole shapes (d_x 4, d_u 1) at ``budget``'s batch size."""
+        kw = {k: v for k, v in (budget or {}).items() if k in ("window", "hidden", "lr", "batch_size")}
+        model = cls(**kw)
         d_in = model.window * (4 + 1)
         dev = torch.device(device)
         net = model.build_net(d_in, 4).to(dev)

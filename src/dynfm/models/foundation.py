@@ -97,7 +97,7 @@ class FMFinetuned(TransformerPredictor):
         self,
         checkpoint: str | None = None,
         *,
-        batch_size: int = 256,
+        predict_batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
@@ -114,7 +114,7 @@ class FMFinetuned(TransformerPredictor):
         self._pretrained = {k: v.detach().clone() for k, v in model.state_dict().items()}
         super().__init__(
             model,
-            batch_size=batch_size,
+            predict_batch_size=predict_batch_size,
             device=device,
             predict_precision=predict_precision,
             compile_model=compile_model,

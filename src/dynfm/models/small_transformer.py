@@ -42,7 +42,7 @@ class SmallTransformer(TransformerPredictor):
         config: str = "st-200k",
         *,
         seed: int = 0,
-        batch_size: int = 256,
+        predict_batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
@@ -59,7 +59,7 @@ class SmallTransformer(TransformerPredictor):
         self._overrides = dict(model_overrides or {})
         super().__init__(
             DynTransformer(preset(config, **self._overrides)),
-            batch_size=batch_size,
+            predict_batch_size=predict_batch_size,
             device=device,
             predict_precision=predict_precision,
             compile_model=compile_model,

@@ -121,19 +121,21 @@ class TransformerPredictor(BuiltinModel):
         return total_steps(TrainConfig(**{k: v for k, v in kw.items() if k in names}), n_train)
 
     @classmethod
-    def training_step(cls, device: str) -> Callable[[], None] | None:
-        """One real training step of the model's network (batch 64 × 64 steps of driven oscillators)."""
+    def training_step(cls, device: str, budget: dict[str, Any] | None = None) -> Callable[[], None] | None:
+        """One real training step of the model's network (driven oscillators, 64 steps per window)
+        at the batch size the fit would use: ``train_defaults`` merged with ``budget``."""
         if cls.network_preset is None:
             return None
+        kw = {**cls.train_defaults, **(budget or {})}
         net = DynTransformer(preset(cls.network_preset))
         data = damped_oscillators(128, 64, d_x=4, driven=True, seed=0)
-        return make_training_step(net, data, TrainConfig(batch_size=64, lr=1e-4), device)
+        return make_training_step(net, data, TrainConfig(batch_size=int(kw.get("batch_size", 64)), lr=1e-4), device)
 
     def __init__(
         self,
         model: DynTransformer,
         *,
-        batch_size: int = 256,
+        predict_batch_size: int = 256,
         device: str = "cpu",
         predict_precision: str = "fp32",
         compile_model: bool = False,
@@ -160,7 +162,9 @@ class TransformerPredictor(BuiltinModel):
             raise ValueError(f"{self.name}: predict_precision='int8' (dynamic quantization) runs on CPU only")
         self.model = model.to(device).eval()
         self.cfg: TransformerConfig = model.cfg
-        self.batch_size = int(batch_size)
+        # windows per forward pass when predicting; the training batch is `batch_size` of the
+        # training options (TrainConfig), the name protocols' budgets use for every model
+        self.predict_batch_size = int(predict_batch_size)
         self.device = torch.device(device)
         self.predict_precision = predict_precision  # inference; `precision` is the training option
         # torch.compile of the forward (inductor): ~20 s once, then the fastest batch-1 latency.
@@ -303,8 +307,8 @@ class TransformerPredictor(BuiltinModel):
         ):
             if self.scaler.active:
                 x, u, uf = self.scaler.x(x), self.scaler.u(u), self.scaler.u(uf)
-            for s in range(0, x.shape[0], self.batch_size):
-                e = min(x.shape[0], s + self.batch_size)
+            for s in range(0, x.shape[0], self.predict_batch_size):
+                e = min(x.shape[0], s + self.predict_batch_size)
                 pred = self._forecast_fn()(
                     self.model,
                     torch.from_numpy(np.ascontiguousarray(x[s:e])).to(self.device),
