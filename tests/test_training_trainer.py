@@ -375,3 +375,27 @@ def test_cli_pretrain_init_from_continues_the_weights_and_records_the_lineage(tm
     other = [*base[:5], "fm-3.4m", *base[6:]]
     assert main([*other, "--init-from", str(tmp_path / "a"), "--out", str(tmp_path / "c")]) == 2
     assert "--init-from" in capsys.readouterr().err
+
+
+def test_validation_with_flipped_inputs_tracks_input_use(tmp_path: Path) -> None:
+    """``val_input_flip`` logs a second validation with the horizon's inputs negated: on driven
+    oscillators a network that reads its inputs scores differently under the flip, and the curve
+    file carries both columns."""
+    import csv as _csv
+
+    from dynfm.networks.transformer import DynTransformer, preset
+    from dynfm.training.config import TrainConfig
+    from dynfm.training.step import TrainingData, validation_loss
+    from dynfm.training.synthetic import damped_oscillators
+    from dynfm.training.trainer import train
+
+    data = damped_oscillators(64, 48, d_x=2, driven=True, seed=1)
+    net = DynTransformer(preset("st-200k"))
+    cfg = TrainConfig(steps=4, batch_size=8, val_every=2, seq_len=48, val_input_flip=True, ckpt_every=10**9)
+    train(net, data, data, cfg, out_dir=tmp_path / "run")
+    rows = list(_csv.DictReader((tmp_path / "run" / "loss.csv").open()))
+    flipped = [r["val_loss_inputs_flipped"] for r in rows if r["val_loss_inputs_flipped"]]
+    assert len(flipped) == 2 and all(float(v) > 0 for v in flipped)
+    prepared = TrainingData(data, net.cfg.max_dx, net.cfg.max_du, "test")
+    true = validation_loss(net, prepared, cfg, 0, 1, False)
+    assert validation_loss(net, prepared, cfg, 0, 1, False, flip_future_inputs=True) != true

@@ -52,6 +52,10 @@ class TransformerConfig:
     # checkpoint whose config predates them loads unchanged.
     residual: bool = False  # predict x[t+1..] as the last observed state plus a correction
     level_scale: bool = False  # give every token the context's level and scale (per-window stats)
+    # Give every token the next state that a linear model fitted to this window's context by
+    # ridge least squares predicts (x[t+1] - x[t] on x[t], u[t], 1), rolled out over the horizon
+    # with the horizon's inputs: the input's gain, estimated in context, as a first-order feature.
+    context_fit: bool = False
 
     def __post_init__(self) -> None:
         for f in ("max_dx", "max_du", "d_model", "n_layers", "n_heads", "d_ff", "patch"):
@@ -62,7 +66,7 @@ class TransformerConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if not self.norm_eps > 0:
             raise ValueError(f"TransformerConfig.norm_eps must be > 0, got {self.norm_eps}")
-        for f in ("residual", "level_scale"):
+        for f in ("residual", "level_scale", "context_fit"):
             if not isinstance(getattr(self, f), bool):
                 raise ValueError(f"TransformerConfig.{f} must be true or false, got {getattr(self, f)!r}")
 
@@ -78,8 +82,13 @@ class TransformerConfig:
         return 2 * (self.max_dx + self.max_du) if self.level_scale else 0
 
     @property
+    def d_fit(self) -> int:
+        """With ``context_fit``: the in-context linear model's next state [max_dx]."""
+        return self.max_dx if self.context_fit else 0
+
+    @property
     def d_in(self) -> int:
-        return self.d_base + self.d_level
+        return self.d_base + self.d_level + self.d_fit
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -100,7 +109,7 @@ class TransformerConfig:
 
 # Options added after the first checkpoints were released: absent from an old config.json, they
 # take their defaults (the first recipe).
-OPTIONAL_KEYS = frozenset({"residual", "level_scale"})
+OPTIONAL_KEYS = frozenset({"residual", "level_scale", "context_fit"})
 
 PRESETS: dict[str, TransformerConfig] = {
     # The paper's model: 20 layers, about 3.4 M parameters.
@@ -111,6 +120,13 @@ PRESETS: dict[str, TransformerConfig] = {
     # level and scale as inputs.
     "fm-3.4m-r2": TransformerConfig(d_model=128, n_layers=20, n_heads=4, d_ff=384, residual=True, level_scale=True),
     "st-200k-r2": TransformerConfig(d_model=48, n_layers=8, n_heads=4, d_ff=144, residual=True, level_scale=True),
+    # The mechanical-corpus experiment (docs/recipe.md): the second recipe plus the in-context fit.
+    "fm-3.4m-r2-fit": TransformerConfig(
+        d_model=128, n_layers=20, n_heads=4, d_ff=384, residual=True, level_scale=True, context_fit=True
+    ),
+    "st-200k-r2-fit": TransformerConfig(
+        d_model=48, n_layers=8, n_heads=4, d_ff=144, residual=True, level_scale=True, context_fit=True
+    ),
 }
 
 
@@ -215,8 +231,9 @@ class DynTransformer(nn.Module):
         """Start from the weights of a network that lacks this one's later options (``OPTIONAL_KEYS``).
 
         Every tensor is copied as it is, except the embedding's input columns that ``level_scale``
-        adds, which start at zero: at step 0 the network computes what ``cfg``'s did, plus the
-        residual head's "stay put" if that is new. Any other difference is an error naming it.
+        and ``context_fit`` add, which start at zero: at step 0 the network computes what ``cfg``'s
+        did, plus the residual head's "stay put" if that is new. Any other difference is an error
+        naming it.
         """
         mine, theirs = self.cfg.to_dict(), cfg.to_dict()
         diffs = [k for k in mine if k not in OPTIONAL_KEYS and mine[k] != theirs[k]]
@@ -234,7 +251,8 @@ class DynTransformer(nn.Module):
                     v.copy_(src)
                 elif k in ("embed.hidden.weight", "embed.skip.weight") and src.shape[1] == cfg.d_in < v.shape[1]:
                     v.zero_()
-                    v[:, : src.shape[1]] = src
+                    for theirs_at, mine_at in _column_map(cfg, self.cfg):
+                        v[:, mine_at] = src[:, theirs_at]
                 else:
                     raise ValueError(f"cannot grow: {k} has shape {tuple(src.shape)}, this network {tuple(v.shape)}")
 
@@ -251,6 +269,16 @@ class DynTransformer(nn.Module):
         if self.cfg.residual:
             out = out + last_observed(feats, self.cfg.max_dx)[:, :, None, :]
         return out
+
+
+def _column_map(old: TransformerConfig, new: TransformerConfig) -> list[tuple[slice, slice]]:
+    """Where each block of ``old``'s input columns sits among ``new``'s (blocks: base, level, fit)."""
+    out, a, b = [], 0, 0
+    for n_old, n_new in ((old.d_base, new.d_base), (old.d_level, new.d_level), (old.d_fit, new.d_fit)):
+        if n_old:
+            out.append((slice(a, a + n_old), slice(b, b + n_new)))
+        a, b = a + n_old, b + n_new
+    return out
 
 
 def last_observed(feats: torch.Tensor, max_dx: int) -> torch.Tensor:
@@ -362,8 +390,42 @@ def build_features(
             dim=-1,
         )
         parts.append(level[:, None].expand(b, t, -1))
+    if cfg.context_fit:
+        parts.append(context_fit_rollout(x_in, observed, in_ctx, un, dim_valid))
     feats = torch.cat(parts, dim=-1)
     return Window(feats=feats, x_norm=x_norm, dim_valid=dim_valid, mean=mean, std=std)
+
+
+CONTEXT_FIT_RIDGE = 1.0  # ridge penalty of the in-context fit (normalized units, ~30 pairs per window)
+CONTEXT_FIT_CLAMP = 20.0  # the rollout is clipped to ±20 context stds: an unstable fit cannot blow up
+
+
+def context_fit_rollout(
+    x_norm: torch.Tensor, observed: torch.Tensor, in_ctx: torch.Tensor, un: torch.Tensor, dim_valid: torch.Tensor
+) -> torch.Tensor:
+    """``[B, T, max_dx]``: at position ``t``, the in-context linear model's prediction of ``x[t+1]``.
+
+    Per window, ridge least squares of ``x[t+1] - x[t]`` on ``(x[t], u[t], 1)`` over the context
+    pairs whose two states are both observed (normalized units; nothing of the horizon enters).
+    Each position then predicts from its own state if observed, else from the model's previous
+    prediction — one-step predictions in the context, a free rollout driven by the given inputs
+    in the horizon. This is what ``lr`` does with a training set, done with the context alone.
+    """
+    b, t, dx = x_norm.shape
+    xs = torch.where(observed[..., None], x_norm, torch.zeros((), device=x_norm.device)) * dim_valid[:, None]
+    z = torch.cat([xs, un, torch.ones(b, t, 1, device=x_norm.device)], dim=-1)  # [B, T, dz]
+    pair = (observed[:, :-1] & observed[:, 1:] & in_ctx[:, 1:]).to(x_norm.dtype)[..., None]  # [B, T-1, 1]
+    zp, dy = z[:, :-1] * pair, (xs[:, 1:] - xs[:, :-1]) * pair
+    gram = zp.transpose(1, 2) @ zp + CONTEXT_FIT_RIDGE * torch.eye(z.shape[-1], device=x_norm.device)
+    w = torch.linalg.solve(gram, zp.transpose(1, 2) @ dy)  # [B, dz, max_dx]
+    out = []
+    prev = torch.zeros(b, dx, device=x_norm.device)
+    for i in range(t):
+        state = torch.where(observed[:, i, None], xs[:, i], prev)
+        zi = torch.cat([state, un[:, i], torch.ones(b, 1, device=x_norm.device)], dim=-1)
+        prev = (state + (zi[:, None, :] @ w)[:, 0]).clamp(-CONTEXT_FIT_CLAMP, CONTEXT_FIT_CLAMP) * dim_valid
+        out.append(prev)
+    return torch.stack(out, dim=1)
 
 
 def horizon_from_output(out: torch.Tensor, c: int, m: int) -> torch.Tensor:

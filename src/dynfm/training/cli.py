@@ -106,6 +106,11 @@ def register(subparsers: Any) -> None:
     pre.add_argument("--augment-flip", action="store_true", help="random sign per state dimension and action")
     pre.add_argument("--augment-permute", action="store_true", help="random order of each row's state dimensions")
     pre.add_argument(
+        "--val-input-flip",
+        action="store_true",
+        help="also validate with the horizon's inputs negated; logs true/flipped (1.0: the inputs are ignored)",
+    )
+    pre.add_argument(
         "--init-from",
         default=None,
         metavar="DIR",
@@ -182,6 +187,8 @@ def _train_config(args: argparse.Namespace, defaults: dict[str, Any]) -> Any:
         kw["augment_flip"] = True
     if getattr(args, "augment_permute", False):
         kw["augment_permute"] = True
+    if getattr(args, "val_input_flip", False):
+        kw["val_input_flip"] = True
     if getattr(args, "no_augment", False):
         kw["augment_scale"] = kw["augment_shift"] = None
     for name in ("augment_scale", "augment_shift"):

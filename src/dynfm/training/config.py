@@ -62,6 +62,9 @@ class TrainConfig:
     loss_positions: str = "all"
     augment_flip: bool = False  # pretraining: random sign per state dimension and per action
     augment_permute: bool = False  # pretraining: random order of each row's state dimensions
+    # Also validate with the horizon's inputs negated and log the ratio true / flipped: whether the
+    # network uses its inputs at all (1.0 = it ignores them), tracked over a pretraining run.
+    val_input_flip: bool = False
     # "context": horizon MSE in context-normalized units (first recipe); "mse": the benchmark's MSE
     # (squared error summed over dimensions, in data units times `val_scale` given to train()).
     val_metric: str = "context"

@@ -200,8 +200,12 @@ def validation_loss(
     world: int,
     autocast: bool,
     val_scale: np.ndarray | None = None,
+    flip_future_inputs: bool = False,
 ) -> float:
     """Horizon error at the fixed context ``val_context``, over all ranks.
+
+    ``flip_future_inputs``: the horizon's inputs negated (the context's stay true), so that the
+    ratio of the two errors says how much the network's forecast depends on the inputs it is given.
 
     ``val_metric="context"``: MSE per dimension in context-normalized units (the first recipe).
     ``val_metric="mse"``: the benchmark's MSE — squared error summed over the state dimensions and
@@ -221,6 +225,8 @@ def validation_loss(
             continue
         x = torch.from_numpy(data.x[chunk, :t])
         u = torch.from_numpy(data.u[chunk, :t])
+        if flip_future_inputs:
+            u = torch.cat([u[:, :c], -u[:, c:]], dim=1)
         win = build_features(x, u, c, model.cfg, d_x=torch.from_numpy(data.dims[chunk]))
         dev = win.feats.device.type
         with torch.autocast(dev, dtype=torch.bfloat16, enabled=autocast), attention_backend(dev, autocast):

@@ -69,7 +69,7 @@ def init_distributed_from_env() -> bool:
 
 def write_curves(out_dir: Path, history: list[dict[str, Any]]) -> None:
     """``loss.csv`` (one row per log/validation event) and ``loss.png``, both written atomically."""
-    cols = ["step", "lr", "train_loss", "val_loss", "tokens", "elapsed_s", "tokens_per_s"]
+    cols = ["step", "lr", "train_loss", "val_loss", "tokens", "elapsed_s", "tokens_per_s", "val_loss_inputs_flipped"]
     buf = io.StringIO()
     wr = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
     wr.writeheader()
@@ -90,6 +90,9 @@ def write_curves(out_dir: Path, history: list[dict[str, Any]]) -> None:
         ax.plot(*zip(*tr, strict=True), label="train (all positions, masked)")
     if va:
         ax.plot(*zip(*va, strict=True), "o-", label="validation (horizon)")
+    vf = [(r["step"], r["val_loss_inputs_flipped"]) for r in history if r.get("val_loss_inputs_flipped") is not None]
+    if vf:
+        ax.plot(*zip(*vf, strict=True), "s--", label="validation, horizon inputs flipped")
     ax.set_xlabel("step")
     ax.set_ylabel("MSE (context-normalized)")
     if tr or va:
@@ -255,7 +258,15 @@ def train(
             over_time = bool(flag[0] > 0)
         if vdata is not None and (state["step"] % cfg.val_every == 0 or done or over_time):
             val = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale)
-            state["history"].append({"step": state["step"], "val_loss": val, "elapsed_s": round(elapsed, 3)})
+            event = {"step": state["step"], "val_loss": val, "elapsed_s": round(elapsed, 3)}
+            if cfg.val_input_flip:
+                flipped = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale, flip_future_inputs=True)
+                event["val_loss_inputs_flipped"] = flipped
+                say(
+                    f"step {state['step']} val with the horizon's inputs flipped {flipped:.5f} "
+                    f"(true / flipped {val / max(flipped, 1e-12):.3f})"
+                )
+            state["history"].append(event)
             if state["best_val"] is None or val < state["best_val"]:
                 state["best_val"], state["best_step"], state["bad_evals"] = val, state["step"], 0
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
