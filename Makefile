@@ -43,9 +43,12 @@ bench: $(STAMP)
 # block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix); every run
 # is appended as it finishes, so an interrupted `make publish` resumes where it stopped. Run
 # nothing else meanwhile: the trained models' budgets are wall-clock seconds.
-# PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test checks it).
-PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre fm-pre-control fm-pre-mech fnn st fm-ft fm-ft-control
-BUDGET_MODELS ?= fm-ft st fnn lr fm-pre persistence
+# PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test checks it):
+# the first recipe's fm-pre-r1 / fm-ft-r1 (their committed results) and the second recipe's fm-pre / fm-ft
+# (whose protocols, quick-steps and ip02-fewshot-steps, are not in this loop yet).
+# BUDGET_MODELS: the models of the ft-budget study, which is a study of the first recipe (fm-ft-r1).
+PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre-r1 fm-pre fm-pre-control fm-pre-mech fnn st fm-ft-r1 fm-ft fm-ft-control
+BUDGET_MODELS ?= fm-ft-r1 st fnn lr fm-pre-r1 persistence
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick ip02-fewshot; do for m in $(PUBLISH_MODELS); do \

@@ -9,8 +9,9 @@ scored on the first N validation windows at c = 32, m = 32: the benchmark's MSE 
 summed over the state dimensions, mean over the horizon), the step-0 MSE (``mse_per_step[0]``)
 and persistence's, the optimizer steps run, the wall time, and the MSE of the same weights
 decoded autoregressively (``decode="autoregressive"``: one state at a time, fed back). ``--size st`` trains st-200k from
-scratch (cheap); ``--size fm`` fine-tunes the shipped fm-pre weights (r1 architecture: the
-architecture options cannot be switched on a trained network, so only training options vary).
+scratch (cheap); ``--size fm`` fine-tunes released weights (default: the first recipe's ``fm-pre-r1``;
+``--checkpoint baselines/fm-pre`` for the second recipe's): the architecture options cannot be
+switched on a trained network, so only training options vary.
 
 What ships is what this table supports; docs/recipe.md holds the committed table.
 """
@@ -109,7 +110,7 @@ def main() -> None:
     ap.add_argument("--fraction", type=float, default=0.02)
     ap.add_argument("--n", type=int, default=500, help="validation windows per dataset (first N)")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--checkpoint", default=None, help="--size fm: weights to fine-tune (default: fm-pre's)")
+    ap.add_argument("--checkpoint", default=None, help="--size fm: weights to fine-tune (default: fm-pre-r1's)")
     ap.add_argument("--out", default=None, help="append one JSON line per fit to this file")
     args = ap.parse_args()
     if args.report:
@@ -119,7 +120,7 @@ def main() -> None:
     import torch
 
     import dynfm
-    from dynfm.models.foundation import FMFinetuned
+    from dynfm.models.foundation import FMFinetunedR1
     from dynfm.models.small_transformer import SmallTransformer
 
     torch.set_num_threads(args.threads)
@@ -143,7 +144,7 @@ def main() -> None:
             else:
                 if arch:
                     continue
-                model = FMFinetuned(args.checkpoint, standardize=std, **train_kw)
+                model = FMFinetunedR1(args.checkpoint, standardize=std, **train_kw)
             t0 = time.perf_counter()
             model.fit(train, val, seed=0)
             wall = time.perf_counter() - t0

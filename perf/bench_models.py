@@ -7,7 +7,7 @@
   for fm-3.4m and st-200k — eager fp32 and, with ``--compile``, torch.compile (inductor, frozen
   weights; fp32 and bf16 autocast), the path of ``compile_model=True``; target p50 <= 5 ms;
 * the same with ``predict_precision="int8"`` (dynamic int8 quantization of the linear layers),
-  and what it costs: fm-pre's MSE on validation windows in fp32 and in int8;
+  and what it costs: fm-pre-r1's MSE on validation windows in fp32 and in int8;
 * training throughput (tokens/s: batch 64 x 64 steps, forward + backward + AdamW) of fm-3.4m with
   dynfm's training step (fp32, and bf16 autocast with SDPA's math kernel, the trainer's default
   on bf16 CPUs) versus a plain ``nn.TransformerEncoder`` of the same size (d_model 128, 20
@@ -139,7 +139,7 @@ def throughput(rounds: int, steps: int, bf16_too: bool) -> None:
 
 
 def latency_model(name: str) -> tuple[nn.Module, str]:
-    """The shipped fm-pre weights for fm-3.4m where present, else a seeded random init.
+    """The shipped first-recipe weights for fm-3.4m (``fm-pre-r1``) where present, else a seeded random init.
 
     Which weights matters for CPU timings: the tiny values of a fresh init (std 0.02) produce
     subnormal floats deep in the stack, which are slow; trained weights do not.
@@ -148,7 +148,8 @@ def latency_model(name: str) -> tuple[nn.Module, str]:
         try:
             from dynfm.networks.model_folder import load_pretrained
 
-            return load_pretrained()[0].eval(), "the shipped fm-pre checkpoint (baselines/fm-pre)"
+            net = load_pretrained(release="fm-pre-r1")[0].eval()
+            return net, "the shipped fm-pre-r1 checkpoint (baselines/fm-pre-r1)"
         except FileNotFoundError:
             pass
     torch.manual_seed(0)
@@ -156,7 +157,7 @@ def latency_model(name: str) -> tuple[nn.Module, str]:
 
 
 def int8_accuracy(n: int) -> None:
-    """What int8 costs in accuracy: fm-pre's MSE on validation windows, fp32 against int8.
+    """What int8 costs in accuracy: fm-pre-r1's MSE on validation windows, fp32 against int8.
 
     Validation windows, never test windows: this decides whether int8 is an acceptable option,
     so it must not look at what the leaderboard scores.
@@ -165,11 +166,11 @@ def int8_accuracy(n: int) -> None:
     from dynfm import models
 
     try:
-        fp32 = models.get("fm-pre", batch_size=256)
+        fp32 = models.get("fm-pre-r1", batch_size=256)
     except FileNotFoundError as exc:
         print(f"int8 accuracy: skipped ({exc})")
         return
-    int8 = models.get("fm-pre", batch_size=256, predict_precision="int8")
+    int8 = models.get("fm-pre-r1", batch_size=256, predict_precision="int8")
     for ds in ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1"):
         val = dynfm.load_dataset(ds, split="val", progress=False)
         xc, uc, uf, xf = (a[:n] for a in val.windows(32, 32))
@@ -177,7 +178,7 @@ def int8_accuracy(n: int) -> None:
         mse_a, mse_b = (float(((p - xf) ** 2).sum(-1).mean()) for p in (a, b))
         rel = float(np.linalg.norm(b - a) / np.linalg.norm(a))
         print(
-            f"int8 accuracy fm-pre {ds} val ({len(xc)} windows): MSE fp32 {mse_a:.4g}  int8 {mse_b:.4g} "
+            f"int8 accuracy fm-pre-r1 {ds} val ({len(xc)} windows): MSE fp32 {mse_a:.4g}  int8 {mse_b:.4g} "
             f"({(mse_b / mse_a - 1) * 100:+.2f} %), predictions differ by {rel * 100:.2f} % (relative L2)"
         )
 
@@ -190,7 +191,7 @@ def main() -> None:
     ap.add_argument("--compile", action="store_true", help="also time torch.compile + bf16 autocast latency")
     ap.add_argument("--no-bf16-train", action="store_true", help="skip the bf16-autocast training variant")
     ap.add_argument("--only", choices=["latency", "throughput"], help="run one part only")
-    ap.add_argument("--no-accuracy", action="store_true", help="skip the int8-vs-fp32 MSE check of fm-pre")
+    ap.add_argument("--no-accuracy", action="store_true", help="skip the int8-vs-fp32 MSE check of fm-pre-r1")
     ap.add_argument("--accuracy-windows", type=int, default=300, help="validation windows per dataset")
     args = ap.parse_args()
 

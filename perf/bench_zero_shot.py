@@ -1,6 +1,6 @@
 """Zero-shot sanity check of pretrained checkpoints on validation windows (never test windows).
 
-    .venv/bin/python perf/bench_zero_shot.py [--models fm-pre fm-pre-control] [--n 1000]
+    .venv/bin/python perf/bench_zero_shot.py [--models fm-pre-r1 fm-pre-control] [--n 1000]
 
 Prints, per dataset with a validation split, the MSE (the paper's: mean over the horizon of the
 squared Euclidean error) of each model and of persistence on the first N validation windows,
@@ -23,7 +23,7 @@ DATASETS = ("cartpole-fixed-zero@v1", "cartpole-random-pink@v1", "furuta-qube-hw
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--models", nargs="+", default=["fm-pre", "fm-pre-control"])
+    ap.add_argument("--models", nargs="+", default=["fm-pre-r1", "fm-pre-control"])
     ap.add_argument("--n", type=int, default=1000, help="validation windows per dataset (first N)")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--datasets", nargs="+", default=list(DATASETS), help="ids with a validation split")

@@ -14,17 +14,32 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_quick_protocol_counts_and_steps() -> None:
     proto = load_protocol(REPO / "benchmark" / "quick.yaml")
-    plans = {p.model: p for p in plan(proto, ["lr", "fm-ft", "fm-pre", "persistence"], time_steps=False)}
+    models = ["lr", "fm-ft-r1", "fm-ft", "fm-pre-r1", "persistence"]
+    plans = {p.model: p for p in plan(proto, models, time_steps=False)}
     trained = sum(len(d.fractions) for d in proto.datasets) * proto.repeats
-    assert plans["lr"].fits == plans["fm-ft"].fits == trained == 4 * 3 * 5
-    assert plans["fm-pre"].runs == plans["persistence"].runs == len(proto.datasets) and plans["fm-pre"].fits == 0
+    assert plans["lr"].fits == plans["fm-ft-r1"].fits == plans["fm-ft"].fits == trained == 4 * 3 * 5
+    assert plans["fm-pre-r1"].runs == plans["persistence"].runs == len(proto.datasets) and plans["fm-pre-r1"].fits == 0
     fixed = proto.dataset("cartpole-fixed-zero@v1")
     n = pool_size(fixed, 0.02, 0)
     assert n == 400  # 2 % of the 20,000-trajectory pool
-    # the trainer's rule: min(steps, ceil(epochs * N / batch)) with fm-ft's defaults (10 epochs, batch 64, <= 3000)
-    assert fit_steps("fm-ft", n, {}) == math.ceil(10 * 400 / 64)
-    assert fit_steps("fm-ft", 20000, {}) == 3000
-    assert plans["lr"].steps == 0 and plans["fm-ft"].steps > 0
+    # the trainer's rule: min(steps, ceil(epochs * N / batch)) with fm-ft-r1's defaults (10 epochs, batch 64, <= 3000)
+    assert fit_steps("fm-ft-r1", n, {}) == math.ceil(10 * 400 / 64)
+    assert fit_steps("fm-ft-r1", 20000, {}) == 3000
+    # the second recipe's fm-ft: a step budget that does not shrink with the pool
+    assert fit_steps("fm-ft", n, {}) == fit_steps("fm-ft", 20000, {}) == 500
+    assert plans["lr"].steps == 0 and plans["fm-ft-r1"].steps > 0
+
+
+def test_a_renamed_builtin_reads_its_former_names_budget() -> None:
+    from dynfm.harness.model_spec import resolve_model
+    from dynfm.models import catalog
+
+    proto = load_protocol(REPO / "benchmark" / "quick.yaml")
+    assert "fm-ft-r1" not in proto.budgets and catalog.budget_keys("fm-ft-r1") == ("fm-ft-r1", "fm-ft")
+    # quick was published before the rename: it caps fm-ft-r1 under its former name, as it capped fm-ft
+    assert resolve_model("fm-ft-r1").budget(proto, "fm-ft-r1") == {"max_seconds": 40}
+    assert proto.budget("fm-ft-r1") == proto.budget("no-such-model") == {}  # by its own name alone: "*"
+    assert catalog.budget_keys("st") == ("st",)
 
 
 def test_timing_a_training_step_and_the_command(capsys) -> None:

@@ -34,7 +34,7 @@ def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> No
     minutes per fit instead of one step in smoke, uncapped wall time in quick."""
     import inspect
 
-    from dynfm.models.catalog import builtin_class, names
+    from dynfm.models.catalog import budget_keys, builtin_class, names
 
     p = load_protocol(REPO / "benchmark" / f"{name}.yaml")
     trained = [
@@ -43,15 +43,20 @@ def test_capped_protocols_budget_every_gradient_trained_builtin(name: str) -> No
         if getattr(builtin_class(n), "train_defaults", None)
         or "max_seconds" in inspect.signature(builtin_class(n).__init__).parameters
     ]
-    assert {"fnn", "st", "fm-ft", "fm-ft-control"} <= set(trained)
+    assert {"fnn", "st", "fm-ft-r1", "fm-ft", "fm-ft-control"} <= set(trained)
     # A published protocol never changes its bytes, so a model added after it has no entry there;
     # such a model must then train to a budget in optimizer steps (the second recipe), never to
-    # epochs or the clock, so that its fits stay bounded and machine-independent.
-    published_with = {"fnn", "st", "fm-ft", "fm-ft-control"}
-    missing = [n for n in published_with if n not in p.budgets]
+    # epochs or the clock, so that its fits stay bounded and machine-independent. A renamed model
+    # (fm-ft-r1, fm-ft until 2026-12-15) finds its entry under its former name.
+    published_with = {"fnn", "st", "fm-ft-r1", "fm-ft-control"}
+
+    def entry_of(n: str) -> str | None:
+        return next((k for k in budget_keys(n) if k in p.budgets), None)
+
+    missing = [n for n in published_with if entry_of(n) is None]
     assert not missing, f"benchmark/{name}.yaml has no budget for {missing}"
-    assert all("max_seconds" in p.budgets[n] for n in published_with)
-    for n in sorted(set(trained) - set(p.budgets)):
+    assert all("max_seconds" in p.budgets[entry_of(n)] for n in published_with)
+    for n in sorted(n for n in trained if entry_of(n) is None):
         defaults = builtin_class(n).train_defaults
         assert defaults.get("epochs", 1.0) is None and int(defaults["steps"]) <= 1000, (
             f"{n} has no budget in benchmark/{name}.yaml and does not train to a step budget"

@@ -24,6 +24,7 @@ from dynfm.leaderboard import cli as lb_cli
 from dynfm.leaderboard import front_page, html, plots, tables
 from dynfm.leaderboard.cli import build_leaderboard, default_out, portable
 from dynfm.leaderboard.tables import Entry
+from dynfm.models import catalog
 from test_harness_toys import make_results, toy_sha
 from test_harness_transfer import USER_MODEL, home, import_rig, write_rig  # noqa: F401 - home is a fixture
 
@@ -175,11 +176,11 @@ def test_inline_markdown_escapes_first() -> None:
 
 
 # ----------------------------------------------------------------------------- plots
-BUILTINS = ["fm-ft", "fm-ft-control", "fm-ft-mech", "fm-pre", "fm-pre-control", "fm-pre-mech", "fnn", "fnn-paper",
-            "lr", "lr-paper", "st", "persistence", "parrot", "oracle"]
+BUILTINS = catalog.names()
 
 
 def test_every_model_of_a_board_has_its_own_colour() -> None:
+    assert set(plots.FIXED_COLORS) == set(BUILTINS)
     pal = plots.palette([*BUILTINS, "mine", "yours", "last-value"])
     assert len(set(pal.values())) == len(pal)
     assert plots.palette(["lr", "oracle"]) == {"lr": pal["lr"], "oracle": pal["oracle"]}  # stable across plots

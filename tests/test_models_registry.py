@@ -47,6 +47,8 @@ FAST = {
     "st": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre": {},
     "fm-ft": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "fm-pre-r1": {},
+    "fm-ft-r1": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre-control": {},
     "fm-ft-control": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre-mech": {},
@@ -154,6 +156,7 @@ def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypa
     folder = REPO / "baselines" / name
     assert (folder / "README.md").is_file(), f"baselines/{name} needs a model card"
     monkeypatch.setenv("DYNFM_FM_PRE", str(tiny_ckpt))
+    monkeypatch.setenv("DYNFM_FM_PRE_R1", str(tiny_ckpt))
     monkeypatch.setenv("DYNFM_FM_PRE_CONTROL", str(tiny_ckpt))
     monkeypatch.setenv("DYNFM_FM_PRE_MECH", str(tiny_ckpt))
     model = models.from_config(folder / "config.yaml")

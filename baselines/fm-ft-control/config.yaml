@@ -1,5 +1,6 @@
 # How `fm-ft-control` is built: dynfm.models.get("fm-ft-control", **options) — fm-pre-control's
-# weights, fine-tuned by fit() with exactly fm-ft's settings, so the two differ only in pretraining.
+# weights, fine-tuned by fit() with exactly fm-ft-r1's settings (the first recipe), so the two
+# differ only in pretraining.
 model: fm-ft-control
 kind: fine-tuned
 options:

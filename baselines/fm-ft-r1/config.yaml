@@ -1,5 +1,6 @@
-# How `fm-ft` is built: dynfm.models.get("fm-ft", **options) — fm-pre's weights, fine-tuned by fit().
-model: fm-ft
+# How `fm-ft-r1` is built (the first recipe; named fm-ft until 2026-12-15):
+# dynfm.models.get("fm-ft-r1", **options) — fm-pre-r1's weights, fine-tuned by fit().
+model: fm-ft-r1
 kind: fine-tuned
 options:
   lr: 0.0001              # 10x below pretraining

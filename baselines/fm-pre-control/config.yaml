@@ -3,8 +3,9 @@
 model: fm-pre-control
 kind: zero-shot
 options: {}
-# How the weights in this folder were made (README.md has the budget and the losses). Stage 1 is
-# fm-pre's first stage (the same run); stage 2 continues it on the controlled corpus.
+# How the weights in this folder were made (README.md has the budget and the losses). The first
+# recipe: stage 1 is fm-pre-r1's first stage (the same run; baselines/fm-pre-r1, named fm-pre until
+# 2026-12-15); stage 2 continues it on the controlled corpus.
 pretraining:
   stage1: >-
     dynfm train pretrain --dataset rkhs-pretrain --model fm-3.4m --out runs/fm-pre-long

@@ -4,8 +4,9 @@ model: fm-pre-mech
 kind: zero-shot
 options: {}
 # How the weights in this folder were made (README.md has the budget table, generated from
-# config.json). Stages 1-2 are fm-pre's (the first recipe, on rkhs-pretrain); stage 3 grows that
-# network into fm-3.4m-r2 (residual head, level/scale inputs) and pretrains it on rkhs-mech.
+# config.json). Stages 1-2 are fm-pre-r1's (the first recipe, on rkhs-pretrain); stage 3 grows that
+# network into fm-3.4m-r2 (residual head, level/scale inputs) and pretrains it on rkhs-mech. The
+# commands name the folder of then: baselines/fm-pre held fm-pre-r1's weights (now baselines/fm-pre-r1).
 pretraining:
   stage3: >-
     dynfm train pretrain --dataset rkhs-mech@v1 --model fm-3.4m-r2 --init-from baselines/fm-pre

@@ -1,6 +1,7 @@
-# How `fm-pre` is built: dynfm.models.get("fm-pre") loads model.safetensors + model config
-# (config.json) from this folder, or from checkpoint= / $DYNFM_FM_PRE. Zero-shot: fit does nothing.
-model: fm-pre
+# How `fm-pre-r1` is built (the first recipe; named fm-pre until 2026-12-15):
+# dynfm.models.get("fm-pre-r1") loads model.safetensors + model config (config.json) from this
+# folder, or from checkpoint= / $DYNFM_FM_PRE_R1. Zero-shot: fit does nothing.
+model: fm-pre-r1
 kind: zero-shot
 options: {}
 # How the weights in this folder were made (see README.md for the budget and the losses):
@@ -16,4 +17,5 @@ pretraining:                # README.md has the budget table (generated from con
     --threads 1 --seed 1
   stage2_resumed: >-
     the same command with --steps 9300 --max-seconds 9000, plus
-    --release baselines/fm-pre --release-dtype bf16
+    --release baselines/fm-pre --release-dtype bf16 (this folder, named baselines/fm-pre
+    until 2026-12-15)

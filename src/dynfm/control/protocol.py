@@ -87,9 +87,13 @@ class ControlProtocol:
     sha256: str = ""
     path: str = ""
 
-    def budget(self, model: str) -> dict[str, Any]:
-        """Constructor options of a model: its own entry, else ``"*"`` (the harness's `ModelSpec.budget` reads this)."""
-        return dict(self.budgets.get(model, self.budgets.get("*", {})))
+    def budget(self, model: str, *former: str) -> dict[str, Any]:
+        """Constructor options of a model: its own entry, else that of the first of its ``former`` names
+        that has one, else ``"*"`` (the harness's `ModelSpec.budget` reads this)."""
+        for key in (model, *former):
+            if key in self.budgets:
+                return dict(self.budgets[key])
+        return dict(self.budgets.get("*", {}))
 
     @property
     def dataset_key(self) -> str:

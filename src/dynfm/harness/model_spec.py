@@ -1,6 +1,6 @@
 """Model-spec resolution: what ``--model`` names, turned into something that builds a Predictor.
 
-A spec is a built-in name (``lr``, ``fm-pre``, ...), ``path/to/model.py:ClassName``,
+A spec is a built-in name (``lr``, ``fm-ft``, ...), ``path/to/model.py:ClassName``,
 ``package.module:ClassName`` or the name of a ``dynfm.models`` entry point. `resolve_model`
 checks it before any run starts — a file without ``:Class``, a missing class, a class without
 ``fit``/``predict`` is a `ModelSpecError` that says what to write instead — so that the user fixes
@@ -61,7 +61,8 @@ class ModelSpec:
         ``"*"`` entry is generic). ``device`` goes only to constructors that take it.
         """
         key = self.name if self.builtin else name
-        opts = protocol.budget(key)
+        # a renamed built-in also reads its former name's entry (protocols published before the rename)
+        opts = protocol.budget(*catalog.budget_keys(key)) if self.builtin else protocol.budget(key)
         target = self.signature_target()
         try:
             sig = inspect.signature(target) if target is not None else None

@@ -86,7 +86,7 @@ def plan(protocol: Protocol, models: list[str], *, device: str = "cpu", time_ste
     for model in models:
         entry = catalog.entry(model)
         cells = protocol.cells(entry.kind in RUNS_AT_ZERO)
-        budget = protocol.budget(model)
+        budget = protocol.budget(*catalog.budget_keys(model))
         trains = entry.trains_by_steps
         steps, fits, capped = 0, 0, 0.0
         sps = seconds_per_step(model, device) if (trains and time_steps) else None

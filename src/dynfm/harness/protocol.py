@@ -159,9 +159,13 @@ class Protocol:
                 return d
         raise KeyError(f"protocol {self.name}: no dataset {key!r}; it has {[d.key for d in self.datasets]}")
 
-    def budget(self, model: str) -> dict[str, Any]:
-        """Training budget (constructor kwargs) of a model: its own entry, else ``"*"``."""
-        return dict(self.budgets.get(model, self.budgets.get("*", {})))
+    def budget(self, model: str, *former: str) -> dict[str, Any]:
+        """Training budget (constructor kwargs) of a model: its own entry, else that of the first of
+        its ``former`` names that has one (a renamed built-in: `dynfm.models.catalog.budget_keys`), else ``"*"``."""
+        for key in (model, *former):
+            if key in self.budgets:
+                return dict(self.budgets[key])
+        return dict(self.budgets.get("*", {}))
 
     def cells(self, zero_shot: bool, datasets: list[str] | None = None) -> list[tuple[DatasetEntry, float, int]]:
         """The (dataset, fraction, repeat) matrix of one model, in a stable order.

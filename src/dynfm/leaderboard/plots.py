@@ -37,11 +37,15 @@ from dynfm.leaderboard.tables import Entry, fmt, pct  # noqa: E402
 
 # One colour per built-in, all distinct: a family shares a hue (fine-tuned reds, zero-shot oranges,
 # the paper's baselines blues and cyans, references browns and greys), the variant a lighter shade.
+# The first recipe's fm-ft-r1 / fm-pre-r1 keep the colours they had as fm-ft / fm-pre; the second
+# recipe's take darker shades of the same hues.
 FIXED_COLORS = {
-    "fm-ft": "#d62728",
+    "fm-ft": "#8b0000",
+    "fm-ft-r1": "#d62728",
     "fm-ft-control": "#9467bd",
     "fm-ft-mech": "#ff9896",
-    "fm-pre": "#ff7f0e",
+    "fm-pre": "#a05000",
+    "fm-pre-r1": "#ff7f0e",
     "fm-pre-control": "#bcbd22",
     "fm-pre-mech": "#ffbb78",
     "fnn": "#1f77b4",

@@ -26,6 +26,8 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "st": ("dynfm.models.small_transformer", "SmallTransformer"),
     "fm-pre": ("dynfm.models.foundation", "FMPretrained"),
     "fm-ft": ("dynfm.models.foundation", "FMFinetuned"),
+    "fm-pre-r1": ("dynfm.models.foundation", "FMPretrainedR1"),
+    "fm-ft-r1": ("dynfm.models.foundation", "FMFinetunedR1"),
     "fm-pre-control": ("dynfm.models.foundation", "FMPretrainedControl"),
     "fm-ft-control": ("dynfm.models.foundation", "FMFinetunedControl"),
     "fm-pre-mech": ("dynfm.models.foundation", "FMPretrainedMech"),
@@ -34,6 +36,10 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "parrot": ("dynfm.models.reference", "Parrot"),
     "oracle": ("dynfm.models.reference", "Oracle"),
 }
+# name -> the name it had before a rename. A published protocol never changes its bytes, so the
+# protocols written before 2026-12-15 keep the first recipe's budgets under "fm-ft"; a renamed
+# built-in gets the budget of its former name where a protocol has none under its own (`budget_keys`).
+FORMER_NAMES: dict[str, str] = {"fm-pre-r1": "fm-pre", "fm-ft-r1": "fm-ft"}
 # the checkout's baselines/ folder: a card (and config) per built-in, released weights per release
 BASELINES = Path(__file__).resolve().parents[3] / "baselines"
 
@@ -41,6 +47,12 @@ BASELINES = Path(__file__).resolve().parents[3] / "baselines"
 def names() -> list[str]:
     """The built-in names, in catalog order."""
     return list(BUILTINS)
+
+
+def budget_keys(name: str) -> tuple[str, ...]:
+    """The ``budgets`` entries of a protocol that apply to ``name``, the first found first: its own,
+    then its former name's."""
+    return (name, FORMER_NAMES[name]) if name in FORMER_NAMES else (name,)
 
 
 def builtin_class(name: str) -> type:

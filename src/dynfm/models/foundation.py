@@ -1,9 +1,17 @@
 """The foundation models: released pretrained weights, zero-shot (``fm-pre*``) or fine-tuned (``fm-ft*``).
 
-* ``fm-pre`` loads the released checkpoint (``baselines/fm-pre/``); ``fit`` does nothing.
-* ``fm-ft`` loads the same checkpoint, then ``fit`` fine-tunes it on the task's training subset
-  (lower learning rate, few epochs, Gaussian state noise, early stopping on validation).
-* ``fm-pre-control`` and ``fm-ft-control`` are the same two with the weights of
+Two recipes (docs/recipe.md), each under names of its own:
+
+* ``fm-pre`` and ``fm-ft``: the second recipe. ``fm-pre`` loads the released checkpoint
+  (``baselines/fm-pre/``: the ``fm-3.4m-r2`` network, residual head and level/scale inputs);
+  ``fit`` does nothing. ``fm-ft`` loads the same checkpoint, then ``fit`` fine-tunes it on the
+  task's training subset with ``R2_FINETUNE`` (a step budget, the benchmark's MSE as loss and
+  selection, in the training pool's units).
+* ``fm-pre-r1`` and ``fm-ft-r1``: the first recipe, as released before December 2026 (and
+  named ``fm-pre`` / ``fm-ft`` until 2026-12-15): the ``fm-3.4m`` weights of
+  ``baselines/fm-pre-r1/``, fine-tuned with a lower learning rate for a few epochs, Gaussian
+  state noise and early stopping on validation.
+* ``fm-pre-control`` and ``fm-ft-control`` are the first recipe's two with the weights of
   ``baselines/fm-pre-control/`` (pretraining continued on ``rkhs-control``, whose vector fields
   take an input u) — beyond the paper, to ask whether controlled pretraining data helps.
 * ``fm-pre-mech`` and ``fm-ft-mech``: the second recipe's network pretrained on ``rkhs-mech``
@@ -47,16 +55,16 @@ R2_FINETUNE: dict[str, Any] = {
 }
 
 
-class FMPretrained(TransformerPredictor):
-    """``fm-pre``: the pretrained foundation model, zero-shot (``fit`` does nothing)."""
+class FMPretrainedR1(TransformerPredictor):
+    """``fm-pre-r1``: the first recipe's pretrained foundation model, zero-shot (``fit`` does nothing)."""
 
-    name = "fm-pre"
+    name = "fm-pre-r1"
     kind = "zero-shot"
     zero_shot = True
     published = True
     network_preset = None  # zero-shot: no training step to plan
     pretraining_data = ["rkhs-pretrain"]
-    release = "fm-pre"  # which baselines/<release>/ holds the weights
+    release = "fm-pre-r1"  # which baselines/<release>/ holds the weights
 
     def __init__(self, checkpoint: str | None = None, **kw: Any) -> None:
         model, meta = load_pretrained(checkpoint, self.release)
@@ -69,14 +77,14 @@ class FMPretrained(TransformerPredictor):
         """Zero-shot: the pretrained weights are used as they are."""
 
 
-class FMFinetuned(TransformerPredictor):
-    """``fm-ft``: ``fm-pre`` fine-tuned on the task's training subset."""
+class FMFinetunedR1(TransformerPredictor):
+    """``fm-ft-r1``: ``fm-pre-r1`` fine-tuned on the task's training subset with the first recipe."""
 
-    name = "fm-ft"
+    name = "fm-ft-r1"
     kind = "fine-tuned"
     published = True
     pretraining_data = ["rkhs-pretrain"]
-    release = "fm-pre"
+    release = "fm-pre-r1"
     network_preset = "fm-3.4m"  # the network of the released weights
     train_defaults = {
         "lr": 1e-4,
@@ -132,16 +140,38 @@ class FMFinetuned(TransformerPredictor):
         self._train(train, val, seed)
 
 
-class FMPretrainedControl(FMPretrained):
-    """``fm-pre-control``: pretraining continued on ``rkhs-control`` (inputs u ≠ 0), zero-shot."""
+class FMPretrained(FMPretrainedR1):
+    """``fm-pre``: the second recipe's pretrained foundation model, zero-shot.
+
+    The ``fm-3.4m-r2`` network (residual head, level/scale inputs) grown from the first recipe's
+    weights and pretrained further on ``rkhs-pretrain``; its card in ``baselines/fm-pre/`` gives
+    every stage.
+    """
+
+    name = "fm-pre"
+    release = "fm-pre"
+
+
+class FMFinetuned(FMFinetunedR1):
+    """``fm-ft``: ``fm-pre`` fine-tuned with the second recipe (``R2_FINETUNE``)."""
+
+    name = "fm-ft"
+    release = "fm-pre"
+    network_preset = "fm-3.4m-r2"
+    train_defaults = dict(R2_FINETUNE)
+    standardize_default = True
+
+
+class FMPretrainedControl(FMPretrainedR1):
+    """``fm-pre-control``: pretraining continued on ``rkhs-control`` (inputs u ≠ 0), zero-shot; first recipe."""
 
     name = "fm-pre-control"
     pretraining_data = ["rkhs-pretrain", "rkhs-control"]
     release = "fm-pre-control"
 
 
-class FMFinetunedControl(FMFinetuned):
-    """``fm-ft-control``: ``fm-pre-control`` fine-tuned on the task, exactly as ``fm-ft`` is."""
+class FMFinetunedControl(FMFinetunedR1):
+    """``fm-ft-control``: ``fm-pre-control`` fine-tuned on the task, exactly as ``fm-ft-r1`` is."""
 
     name = "fm-ft-control"
     pretraining_data = ["rkhs-pretrain", "rkhs-control"]
@@ -152,23 +182,19 @@ class FMPretrainedMech(FMPretrained):
     """``fm-pre-mech``: pretrained on ``rkhs-mech`` (second-order fields with inputs), zero-shot.
 
     The second recipe's network (residual head, level/scale inputs), grown from the first
-    recipe's ``fm-pre`` weights and pretrained further on the mechanical corpus; its card in
-    ``baselines/fm-pre-mech/`` gives every stage.
+    recipe's weights (``baselines/fm-pre-r1``) and pretrained further on the mechanical corpus;
+    its card in ``baselines/fm-pre-mech/`` gives every stage.
     """
 
     name = "fm-pre-mech"
-    published = True
     pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
     release = "fm-pre-mech"
 
 
 class FMFinetunedMech(FMFinetuned):
-    """``fm-ft-mech``: ``fm-pre-mech`` fine-tuned with the second recipe (``R2_FINETUNE``)."""
+    """``fm-ft-mech``: ``fm-pre-mech`` fine-tuned with the second recipe (``R2_FINETUNE``), as ``fm-ft`` is."""
 
     name = "fm-ft-mech"
     published = False  # not on the committed leaderboard yet
     pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
     release = "fm-pre-mech"
-    network_preset = "fm-3.4m-r2"
-    train_defaults = dict(R2_FINETUNE)
-    standardize_default = True

@@ -35,7 +35,8 @@ CONFIG_FILE = "config.json"
 FM_PRE_ENV = "DYNFM_FM_PRE"
 # released pretrained weights -> the environment variable that points elsewhere
 RELEASE_ENV = {
-    "fm-pre": FM_PRE_ENV,
+    "fm-pre": FM_PRE_ENV,  # the second recipe's weights (baselines/fm-pre)
+    "fm-pre-r1": "DYNFM_FM_PRE_R1",  # the first recipe's (baselines/fm-pre-r1)
     "fm-pre-control": "DYNFM_FM_PRE_CONTROL",
     "fm-pre-mech": "DYNFM_FM_PRE_MECH",
 }
@@ -196,7 +197,7 @@ def load_model_state(
 
 
 def default_checkpoint_dir(release: str = "fm-pre") -> Path:
-    """Where a released model's weights are: ``$DYNFM_FM_PRE[_CONTROL|_MECH]``, else ``baselines/<release>``."""
+    """Where a released model's weights are: ``$DYNFM_FM_PRE[_R1|_CONTROL|_MECH]``, else ``baselines/<release>``."""
     if release not in RELEASE_ENV:
         raise KeyError(f"unknown released checkpoint {release!r}; known: {', '.join(RELEASE_ENV)}")
     env = os.environ.get(RELEASE_ENV[release])
