@@ -119,23 +119,26 @@ def _e(model: str, ds: str, f: float, med: float, lo: float, hi: float, kind: st
 FIX, HW = "cartpole-fixed-zero@v1", "cartpole-hw@v1+small"
 
 
-def paper_like() -> list[Entry]:
-    """Entries shaped like the paper's findings."""
+def paper_like(roles: claims.Roles = claims.FIRST_RECIPE) -> list[Entry]:
+    """Entries shaped like the paper's findings, with ``roles`` playing Ft, Pre, LR, FNN and ST."""
     out = []
     for ds in (FIX, HW):
         for f, s in ((0.02, 10.0), (0.1, 3.0), (1.0, 1.0)):
             out += [
-                _e("fm-ft", ds, f, 1.0 * s, 0.9 * s, 1.2 * s, "fine-tuned"),
-                _e("lr", ds, f, 20.0 * s, 10 * s, 40 * s),
-                _e("fnn", ds, f, 5.0 * s, 2 * s, 9 * s),
-                _e("st", ds, f, 3.0 * s, 0.85 * s if (ds == HW and f == 1.0) else 1.5 * s, 8 * s),
+                _e(roles.ft, ds, f, 1.0 * s, 0.9 * s, 1.2 * s, "fine-tuned"),
+                _e(roles.lr, ds, f, 20.0 * s, 10 * s, 40 * s),
+                _e(roles.fnn, ds, f, 5.0 * s, 2 * s, 9 * s),
+                _e(roles.st, ds, f, 3.0 * s, 0.85 * s if (ds == HW and f == 1.0) else 1.5 * s, 8 * s),
             ]
-    out += [_e("fm-pre", FIX, 0.0, 15.0, 15.0, 15.0, "zero-shot"), _e("fm-pre", HW, 0.0, 500.0, 500, 500, "zero-shot")]
+    out += [
+        _e(roles.pre, FIX, 0.0, 15.0, 15.0, 15.0, "zero-shot"),
+        _e(roles.pre, HW, 0.0, 500.0, 500, 500, "zero-shot"),
+    ]
     return out
 
 
-def verdicts(entries: list[Entry]) -> dict[str, str]:
-    return {c.id: c.verdict for c in claims.evaluate(entries, "p")}
+def verdicts(entries: list[Entry], roles: claims.Roles = claims.FIRST_RECIPE) -> dict[str, str]:
+    return {c.id: c.verdict for c in claims.evaluate(entries, "p", roles)}
 
 
 def test_claims_hold_on_paper_like_results() -> None:
@@ -158,16 +161,16 @@ def test_claims_fail_when_the_numbers_say_so() -> None:
     for e in es:
         if e.model == "fnn" and e.dataset == FIX and e.fraction == 0.1:
             e.median, e.min, e.max = 2.0, 1.99, 2.01  # beats Ft's median and range there
-        if e.model == "fm-pre" and e.dataset == FIX:
+        if e.model == "fm-pre-r1" and e.dataset == FIX:
             e.median = 120.0  # worse than lr at 100 % (20), and more than 2x fnn at 2 % (50)
-        if e.model == "fm-pre" and e.dataset == HW:
+        if e.model == "fm-pre-r1" and e.dataset == HW:
             e.median = 1.0  # competitive where actions matter
     v = verdicts(es)
     assert v["F1"] == "fails" and v["F2"] == "fails"
     assert v["F3"] == "fails"
     assert v["F4"] == "fails"
     assert v["F5"] == "fails" and v["F6"] == "holds"
-    ev = {c.id: c.evidence for c in claims.evaluate(es, "p")}
+    ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.FIRST_RECIPE)}
     assert "cartpole-fixed-zero 10 %: fnn 2" in ev["F1"]
 
 
@@ -196,23 +199,23 @@ def with_control(pre_ctl: float, ft_ctl_scale: float) -> list[Entry]:
 
 
 def test_control_claims_compare_the_two_pretraining_corpora() -> None:
-    v = verdicts(with_control(pre_ctl=50.0, ft_ctl_scale=0.5))  # both better than fm-pre / fm-ft (500, 10)
+    v = verdicts(with_control(pre_ctl=50.0, ft_ctl_scale=0.5))  # both better than fm-pre-r1 / fm-ft-r1 (500, 10)
     assert v["X1"] == "holds" and v["X2"] == "holds"
     v = verdicts(with_control(pre_ctl=600.0, ft_ctl_scale=1.5))  # both worse
     assert v["X1"] == "fails" and v["X2"] == "fails"
-    ev = {c.id: c.evidence for c in claims.evaluate(with_control(600.0, 1.5), "p")}
-    assert "cartpole-hw 0 %: fm-pre-control 600 vs fm-pre 500" in ev["X1"]
+    ev = {c.id: c.evidence for c in claims.evaluate(with_control(600.0, 1.5), "p", claims.FIRST_RECIPE)}
+    assert "cartpole-hw 0 %: fm-pre-control 600 vs fm-pre-r1 500" in ev["X1"]
 
 
 def test_mech_claim_needs_fm_pre_mech_below_persistence_and_fm_pre_everywhere() -> None:
-    es = paper_like()  # fm-pre zero-shot on HW is 500 there
+    es = paper_like()  # fm-pre-r1 zero-shot on HW is 500 there
     es.append(_e("persistence", HW, 0.0, 30.0, 30.0, 30.0, "reference"))
     es.append(_e("fm-pre-mech", HW, 0.0, 20.0, 20.0, 20.0, "zero-shot"))
     assert verdicts(es)["X3"] == "holds"
     es[-1] = _e("fm-pre-mech", HW, 0.0, 40.0, 40.0, 40.0, "zero-shot")  # beats fm-pre, not persistence
     assert verdicts(es)["X3"] == "fails"
-    ev = {c.id: c.evidence for c in claims.evaluate(es, "p")}
-    assert "cartpole-hw: fm-pre-mech 40 vs persistence 30, fm-pre 500" in ev["X3"]
+    ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.FIRST_RECIPE)}
+    assert "cartpole-hw: fm-pre-mech 40 vs persistence 30, fm-pre-r1 500" in ev["X3"]
 
 
 def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> None:
@@ -227,12 +230,15 @@ def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> No
     assert head[0] == "**Protocol `quick`**" and "1 runs on cpu X." in block
     table = [ln for ln in head if ln.startswith("| `")]
     assert table[0].startswith("| `fm-ft-control` | fine-tuned |  |  | 5 [4, 20] |")  # ranked first, HW only
-    ft = next(ln for ln in table if ln.startswith("| `fm-ft` "))
-    assert ft.startswith("| `fm-ft` | fine-tuned | 10 [9, 12] | 1 [0.9, 1.2] |")  # 2 % and 100 %
-    pre = next(ln for ln in table if ln.startswith("| `fm-pre` "))
+    ft = next(ln for ln in table if ln.startswith("| `fm-ft-r1` "))
+    assert ft.startswith("| `fm-ft-r1` | fine-tuned | 10 [9, 12] | 1 [0.9, 1.2] |")  # 2 % and 100 %
+    pre = next(ln for ln in table if ln.startswith("| `fm-pre-r1` "))
     assert pre.count("15 [15, 15]") == 2  # a zero-shot score stands under both fractions
     assert table[-1].startswith("| `oracle` | reference")  # references after the ranked models
     assert "| X1 |" in block and "**holds**" in block
+    # one claims table, the first recipe's: the second recipe and the paper's baselines have no results
+    assert "Claims of the paper, first recipe (fm-ft-r1, fm-pre-r1) vs lr, fnn — protocol `quick`" in block
+    assert block.count("Claims of the paper") == 1 and "second recipe" not in block
     readme = tmp_path / "README.md"
     readme.write_text(f"# title\n\nintro\n{front_page.BEGIN}\nSTALE-BLOCK\n{front_page.END}\n\n## more\n")
     assert front_page.update_readme(readme, block)
@@ -278,6 +284,109 @@ def test_budget_study_table_puts_the_base_protocol_row_under_a_changed_budget() 
         "| `persistence` (ft-budget: no training) | reference | 0.001 [0.001, 0.001] |",
     ]
     assert front_page.budget_table(quick, protocols, "ft-budget", "quick") is None
+
+
+def test_a_renamed_model_gets_its_former_names_budget_in_the_budget_table() -> None:
+    """ft-budget and quick were published with the first recipe under "fm-ft": fm-ft-r1 reads that entry."""
+    from dynfm.harness.protocol import parse_protocol
+    from dynfm.leaderboard import front_page
+
+    def proto(name: str, ft_s: int) -> object:
+        return parse_protocol(
+            {"name": name, "c": 32, "m": 32, "fractions": [0.02], "repeats": 2, "seed": 0,
+             "datasets": [{"id": "cartpole-fixed-zero@v1"}], "budgets": {"fm-ft": {"max_seconds": ft_s}}},
+            where=f"{name}.yaml",
+        )
+
+    es = [_e("fm-ft-r1", FIX, 0.02, 0.1, 0.09, 0.2, "fine-tuned")]
+    quick = [_e("fm-ft-r1", FIX, 0.02, 0.3, 0.25, 0.35, "fine-tuned")]
+    for e in es:
+        e.protocol = "ft-budget"
+    for e in quick:
+        e.protocol = "quick"
+    protocols = {"ft-budget": proto("ft-budget", 240), "quick": proto("quick", 40)}
+    rows = [ln for ln in front_page.budget_table([*es, *quick], protocols, "ft-budget", "quick").splitlines()
+            if ln.startswith("| `")]
+    assert rows == [
+        "| `fm-ft-r1` (ft-budget: 240 s per fit) | fine-tuned | 0.1 [0.09, 0.2] |",
+        "| `fm-ft-r1` (quick: 40 s per fit) | fine-tuned | 0.3 [0.25, 0.35] |",
+    ]
+
+
+# ----------------------------------------------------------------------------- claims of both recipes
+@pytest.mark.parametrize("roles", claims.ROLE_SETS, ids=lambda r: r.slug)
+def test_each_role_set_judges_its_own_models(roles: claims.Roles) -> None:
+    assert verdicts(paper_like(roles), roles) == {
+        "F1": "holds", "F2": "holds", "F3": "holds", "F4": "holds", "F5": "holds", "F6": "holds",
+        "X1": "not measured", "X2": "not measured", "X3": "not measured",
+    }
+    for other in claims.ROLE_SETS:  # another recipe's roles find none of their Ft / Pre here
+        if other.ft != roles.ft:
+            got = verdicts(paper_like(roles), other)
+            assert {got[c] for c in ("F1", "F2", "F3", "F5", "F6")} == {"not measured"}, (other, got)
+            assert "needs " + other.pre in next(
+                c.evidence for c in claims.evaluate(paper_like(roles), "p", other) if c.id == "F3"
+            )
+
+
+def test_the_second_recipe_is_judged_beside_the_first() -> None:
+    es = paper_like(claims.FIRST_RECIPE)
+    for e in paper_like(claims.SECOND_RECIPE):  # the second recipe's Ft twice as bad as the first's
+        if e.model in ("fm-ft", "fm-pre"):
+            e.median, e.min, e.max = 2 * e.median, 2 * e.min, 2 * e.max
+            es.append(e)
+    assert verdicts(es, claims.FIRST_RECIPE)["F1"] == "holds"
+    second = verdicts(es, claims.SECOND_RECIPE)
+    # fm-pre's 30 is above lr's 20 at 100 %, where fm-pre-r1's 15 was below it
+    assert second["F1"] == "fails" and second["F3"] == "fails"
+    ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.SECOND_RECIPE)}
+    assert "fm-ft-r1 1 ≤ Ft 2" in ev["F1"] and ev["F3"].startswith("Pre 30 vs lr ")
+    # X1 / X2 are first-recipe experiments whatever the roles; X3 uses the roles' Pre
+    es += [e for e in with_control(50.0, 0.5) if e.model.endswith("-control")]
+    es += [_e("persistence", HW, 0.0, 30.0, 30.0, 30.0, "reference"), _e("fm-pre-mech", HW, 0.0, 20.0, 20, 20)]
+    for roles in (claims.FIRST_RECIPE, claims.SECOND_RECIPE):
+        ev = {c.id: c.evidence for c in claims.evaluate(es, "p", roles)}
+        assert "fm-ft-control 5 vs fm-ft-r1 10" in ev["X2"] and "fm-pre-control 50 vs fm-pre-r1 500" in ev["X1"]
+        assert f"persistence 30, {roles.pre} {'500' if roles.pre == 'fm-pre-r1' else '1e+03'}" in ev["X3"]
+
+
+def test_the_front_page_shows_a_claims_table_only_for_role_sets_with_results() -> None:
+    from dynfm.leaderboard import front_page
+
+    first = paper_like(claims.FIRST_RECIPE)
+    assert claims.shown(first, "p") == [claims.FIRST_RECIPE]
+    assert claims.shown([e for e in first if e.model != "fm-ft-r1"], "p") == []  # no Ft: no table
+    both = first + [e for e in paper_like(claims.SECOND_RECIPE) if e.model in ("fm-ft", "fm-pre")]
+    assert claims.shown(both, "p") == [claims.FIRST_RECIPE, claims.SECOND_RECIPE]
+    paper = both + [e for e in paper_like(claims.FIRST_RECIPE_VS_PAPER) if e.model.endswith("-paper")]
+    assert claims.shown(paper, "p") == list(claims.ROLE_SETS)
+
+    text = "\n".join(front_page.claims_tables(first, "p"))
+    assert "Claims of the paper, first recipe (fm-ft-r1, fm-pre-r1) vs lr, fnn — protocol `p`" in text
+    assert "second recipe" not in text and "lr-paper" not in text
+    text = "\n".join(front_page.claims_tables(paper, "p"))
+    assert text.count("Claims of the paper, ") == 4
+    assert "second recipe (fm-ft, fm-pre) vs lr-paper, fnn-paper" in text
+    assert front_page.claims_tables([e for e in first if e.model != "fm-ft-r1"], "p") == []
+
+
+def test_the_headline_moves_to_quick_steps_only_once_fm_ft_has_results_there() -> None:
+    from dynfm.leaderboard import front_page
+
+    quick = paper_like(claims.FIRST_RECIPE)
+    for e in quick:
+        e.protocol = "quick"
+    steps = [_e("lr", FIX, 0.02, 1.0, 1.0, 1.0), _e("fm-ft-r1", FIX, 0.02, 1.0, 1.0, 1.0, "fine-tuned")]
+    for e in steps:
+        e.protocol = "quick-steps"
+    assert front_page.headline_protocol(quick + steps) == "quick"
+    ft = _e("fm-ft", FIX, 0.02, 1.0, 1.0, 1.0, "fine-tuned")
+    ft.protocol = "quick-steps"
+    assert front_page.headline_protocol([*quick, *steps, ft]) == "quick-steps"
+    few = _e("fm-ft", "cartpole-ip02-hw@v1", 0.5, 9.0, 9.0, 9.0, "fine-tuned")
+    few.protocol = "ip02-fewshot-steps"
+    table = front_page.held_out_table([*quick, *steps, ft, few], "quick-steps")
+    assert "3 held-out runs (ip02-fewshot-steps)" in table and "| `fm-ft` | fine-tuned |  | 9 [9, 9] |" in table
 
 
 # ----------------------------------------------------------------------------- fev-style statistics, exclusions

@@ -3,7 +3,10 @@
 Each claim is turned into a test on the aggregated entries (`tables.Entry`) of one protocol and
 gets a verdict — ``holds``, ``fails`` or ``not measured`` (the models or datasets it needs have
 no results) — with the numbers that decided it, so a reader can check the verdict. The roles
-are the built-in submissions: Ft = ``fm-ft``, Pre = ``fm-pre``, ``lr``, ``fnn``, ST = ``st``.
+(Ft, Pre, LR, FNN, ST) are built-in submissions named by a `Roles`: one set per recipe of the
+transformers (the first, ``fm-ft-r1`` / ``fm-pre-r1``; the second, ``fm-ft`` / ``fm-pre``),
+each against this project's ``lr`` / ``fnn`` or the paper's ``lr-paper`` / ``fnn-paper``
+(`ROLE_SETS`); `shown` says which of them a protocol has the results for.
 Where the paper's wording is qualitative, the test is stated in the table:
 
 * "lowest median MSE / narrowest range at every fraction": Ft against every other trained,
@@ -17,15 +20,16 @@ Where the paper's wording is qualitative, the test is stated in the table:
   hardware cart-pole at fraction 1, min(ST) < min(Ft) and median(Ft) < median(ST).
 
 Two questions beyond the paper, about ``fm-pre-control`` (pretraining continued on fields with
-an input) against ``fm-pre`` (the same budget on autonomous fields):
+an input) against ``fm-pre-r1`` (the same budget on autonomous fields) — first-recipe experiments,
+so they compare with the first recipe's models whatever the roles:
 
 * X1 "controlled pretraining helps zero-shot where actions matter": median(Pre-control) <
   median(Pre) on every dataset with inputs;
-* X2 "... and after fine-tuning": median(Ft-control) < median(Ft) at the smallest fraction of
-  every dataset with inputs;
+* X2 "... and after fine-tuning": median(Ft-control) < median(``fm-ft-r1``) at the smallest
+  fraction of every dataset with inputs;
 * X3 "pretraining on mechanical fields with inputs (``rkhs-mech``) makes zero-shot prediction
-  useful where actions matter": median(``fm-pre-mech``) below both persistence's and fm-pre's,
-  zero-shot, on every actuated dataset, the held-out IP02 rig included.
+  useful where actions matter": median(``fm-pre-mech``) below both persistence's and the roles'
+  Pre's, zero-shot, on every actuated dataset, the held-out IP02 rig included.
 """
 
 from __future__ import annotations
@@ -35,7 +39,6 @@ from dataclasses import dataclass
 
 from dynfm.leaderboard.tables import Entry, fmt, pct
 
-FT, PRE, LR, FNN, ST = "fm-ft", "fm-pre", "lr", "fnn", "st"
 FT_CTL, PRE_CTL = "fm-ft-control", "fm-pre-control"
 PRE_MECH, PERSISTENCE = "fm-pre-mech", "persistence"
 FIXED = "cartpole-fixed-zero"
@@ -43,6 +46,40 @@ WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
 ACTUATED = (*WITH_ACTIONS, "cartpole-ip02-hw")  # X3 adds the held-out rig, scored zero-shot
 HW_CARTPOLE = "cartpole-hw"
 HOLDS, FAILS, NOT_MEASURED = "holds", "fails", "not measured"
+
+
+@dataclass(frozen=True)
+class Roles:
+    """Which submissions play the paper's roles: Ft (fine-tuned), Pre (zero-shot), LR, FNN, ST."""
+
+    ft: str
+    pre: str
+    lr: str
+    fnn: str
+    st: str
+    recipe: str = ""  # what the reader is told: "first recipe", "second recipe"
+
+    @property
+    def title(self) -> str:
+        """``first recipe (fm-ft-r1, fm-pre-r1) vs lr, fnn``: what a claims table is about."""
+        who = f"({self.ft}, {self.pre}) vs {self.lr}, {self.fnn}"
+        return f"{self.recipe} {who}" if self.recipe else who
+
+    @property
+    def slug(self) -> str:
+        """``fm-ft-r1-vs-lr``: an id for the table of this role set."""
+        return f"{self.ft}-vs-{self.lr}"
+
+
+FIRST_RECIPE = Roles(ft="fm-ft-r1", pre="fm-pre-r1", lr="lr", fnn="fnn", st="st", recipe="first recipe")
+FIRST_RECIPE_VS_PAPER = Roles(
+    ft="fm-ft-r1", pre="fm-pre-r1", lr="lr-paper", fnn="fnn-paper", st="st", recipe="first recipe"
+)
+SECOND_RECIPE = Roles(ft="fm-ft", pre="fm-pre", lr="lr", fnn="fnn", st="st", recipe="second recipe")
+SECOND_RECIPE_VS_PAPER = Roles(
+    ft="fm-ft", pre="fm-pre", lr="lr-paper", fnn="fnn-paper", st="st", recipe="second recipe"
+)
+ROLE_SETS = (FIRST_RECIPE, FIRST_RECIPE_VS_PAPER, SECOND_RECIPE, SECOND_RECIPE_VS_PAPER)
 
 
 @dataclass
@@ -77,13 +114,24 @@ class _View:
         return sorted({e.fraction for e in self.e if _base(e.dataset) == ds_base and e.fraction > 0})
 
 
-def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str, min_runs: int = 1) -> tuple[str, str]:
+def shown(entries: list[Entry], protocol: str, role_sets: tuple[Roles, ...] = ROLE_SETS) -> list[Roles]:
+    """The role sets worth a claims table in ``protocol``: those whose Ft has results there and at
+    least one of whose baselines (LR, FNN) has; the others would only say "not measured"."""
+    have = {e.model for e in _View(entries, protocol).e}
+    return [r for r in role_sets if r.ft in have and (r.lr in have or r.fnn in have)]
+
+
+def _ft_best_everywhere(
+    v: _View, roles: Roles, stat: Callable[[Entry], float], what: str, min_runs: int = 1
+) -> tuple[str, str]:
+    FT = roles.ft  # the paper's role names, upper case as in the docstring
     checks, losses = 0, []
     for ds in v.datasets_of(FT):
         for f in v.fracs(ds):
             ft = v.one(FT, ds, f)
             if ft is None or ft.n < min_runs:
                 continue
+            # every other trained, ranked model is a rival, the other recipe's Ft included
             rivals = [
                 e
                 for e in v.e
@@ -97,18 +145,19 @@ def _ft_best_everywhere(v: _View, stat: Callable[[Entry], float], what: str, min
                 losses.append(f"{ds} {pct(f)}: {best.model} {fmt(stat(best))} ≤ Ft {fmt(stat(ft))}")
     if not checks:
         runs = f" with at least {min_runs} repeats" if min_runs > 1 else ""
-        return NOT_MEASURED, f"needs fm-ft and another trained model at the same fraction{runs}"
+        return NOT_MEASURED, f"needs {FT} and another trained model at the same fraction{runs}"
     if losses:
         return FAILS, f"Ft is not the {what} in {len(losses)} of {checks} cells: " + "; ".join(losses[:4])
     return HOLDS, f"Ft has the {what} in all {checks} (dataset, fraction) cells"
 
 
-def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
-    """The claims table of one protocol."""
+def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
+    """The claims table of one protocol, with ``roles`` playing Ft, Pre, LR, FNN and ST."""
+    FT, PRE, LR, FNN, ST = roles.ft, roles.pre, roles.lr, roles.fnn, roles.st  # the paper's role names
     v = _View(entries, protocol)
     out = []
 
-    verdict, ev = _ft_best_everywhere(v, lambda e: e.median, "lowest median MSE")
+    verdict, ev = _ft_best_everywhere(v, roles, lambda e: e.median, "lowest median MSE")
     out.append(
         Claim(
             "F1",
@@ -118,7 +167,7 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
             ev,
         )
     )
-    verdict, ev = _ft_best_everywhere(v, lambda e: e.max - e.min, "narrowest MSE range", min_runs=2)
+    verdict, ev = _ft_best_everywhere(v, roles, lambda e: e.max - e.min, "narrowest MSE range", min_runs=2)
     out.append(
         Claim(
             "F2",
@@ -134,16 +183,16 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
     lrs = [v.one(LR, FIXED, f) for f in v.fracs(FIXED)]
     lrs = [e for e in lrs if e is not None]
     if pre is None or not lrs:
-        verdict, ev = NOT_MEASURED, f"needs fm-pre and lr on {FIXED}"
+        verdict, ev = NOT_MEASURED, f"needs {PRE} and {LR} on {FIXED}"
     else:
         worse = [e for e in lrs if e.median <= pre.median]
         verdict = FAILS if worse else HOLDS
-        ev = f"Pre {fmt(pre.median)} vs lr " + ", ".join(f"{fmt(e.median)} at {pct(e.fraction)}" for e in lrs)
+        ev = f"Pre {fmt(pre.median)} vs {LR} " + ", ".join(f"{fmt(e.median)} at {pct(e.fraction)}" for e in lrs)
     out.append(
         Claim(
             "F3",
             "The pretrained model (Pre), zero-shot, beats linear regression on the fixed cart-pole.",
-            f"median(Pre, 0 %) < median(lr) at every fraction, {FIXED}",
+            f"median(Pre, 0 %) < median({LR}) at every fraction, {FIXED}",
             verdict,
             ev,
         )
@@ -153,16 +202,16 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
     fr = v.fracs(FIXED)
     fnn = v.one(FNN, FIXED, fr[0]) if fr else None
     if pre is None or fnn is None:
-        verdict, ev = NOT_MEASURED, f"needs fm-pre and fnn on {FIXED}"
+        verdict, ev = NOT_MEASURED, f"needs {PRE} and {FNN} on {FIXED}"
     else:
         ratio = pre.median / fnn.median
         verdict = HOLDS if ratio <= 2.0 else FAILS
-        ev = f"Pre {fmt(pre.median)} / fnn {fmt(fnn.median)} at {pct(fnn.fraction)} = {ratio:.2f}"
+        ev = f"Pre {fmt(pre.median)} / {FNN} {fmt(fnn.median)} at {pct(fnn.fraction)} = {ratio:.2f}"
     out.append(
         Claim(
             "F4",
             "Pre is comparable to the FNN at low data on the fixed cart-pole.",
-            f"median(Pre) ≤ 2 × median(fnn) at the smallest fraction, {FIXED}",
+            f"median(Pre) ≤ 2 × median({FNN}) at the smallest fraction, {FIXED}",
             verdict,
             ev,
         )
@@ -183,7 +232,7 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
         if any(p.median <= e.median for e in rivals):  # Pre as good as a trained model: competitive
             fails.append(ds)
     if not checks:
-        verdict, ev = NOT_MEASURED, "needs fm-pre and fm-ft or fnn on a dataset with inputs"
+        verdict, ev = NOT_MEASURED, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs"
     else:
         verdict = FAILS if fails else HOLDS
         ev = "; ".join(notes) + (f" — Pre competitive on {', '.join(fails)}" if fails else "")
@@ -191,7 +240,7 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
         Claim(
             "F5",
             "Pre is weak where actions matter (it was pretrained with u ≡ 0).",
-            "median(Pre) > median(Ft) and median(fnn) at the smallest fraction, each dataset with inputs",
+            f"median(Pre) > median(Ft) and median({FNN}) at the smallest fraction, each dataset with inputs",
             verdict,
             ev,
         )
@@ -200,32 +249,34 @@ def evaluate(entries: list[Entry], protocol: str) -> list[Claim]:
     # F6: hardware, 100 %: best ST run beats Ft, Ft's median stays better
     st, ft = v.one(ST, HW_CARTPOLE, 1.0), v.one(FT, HW_CARTPOLE, 1.0)
     if st is None or ft is None or min(st.n, ft.n) < 2:
-        verdict, ev = NOT_MEASURED, f"needs st and fm-ft at 100 % on {HW_CARTPOLE}, at least 2 repeats each"
+        verdict, ev = NOT_MEASURED, f"needs {ST} and {FT} at 100 % on {HW_CARTPOLE}, at least 2 repeats each"
     else:
         a, b = st.min < ft.min, ft.median < st.median
         verdict = HOLDS if a and b else FAILS
         ev = (
-            f"best run: st {fmt(st.min)} vs Ft {fmt(ft.min)} ({'st better' if a else 'Ft better'}); "
-            f"median: Ft {fmt(ft.median)} vs st {fmt(st.median)} ({'Ft better' if b else 'st better'})"
+            f"best run: {ST} {fmt(st.min)} vs Ft {fmt(ft.min)} ({f'{ST} better' if a else 'Ft better'}); "
+            f"median: Ft {fmt(ft.median)} vs {ST} {fmt(st.median)} ({'Ft better' if b else f'{ST} better'})"
         )
     out.append(
         Claim(
             "F6",
             "On the hardware cart-pole at 100 % data, the best small-transformer run beats Ft, "
             "while Ft's median stays better.",
-            f"min(st) < min(Ft) and median(Ft) < median(st), {HW_CARTPOLE}, fraction 1",
+            f"min({ST}) < min(Ft) and median(Ft) < median({ST}), {HW_CARTPOLE}, fraction 1",
             verdict,
             ev,
         )
     )
-    out.append(_control_claim(v, "X1", PRE_CTL, PRE, smallest=False))
-    out.append(_control_claim(v, "X2", FT_CTL, FT, smallest=True))
-    out.append(_mech_claim(v))
+    # X1, X2: first-recipe experiments (fm-pre-control continued the first recipe's stage 1), so
+    # they are measured against the first recipe's models whichever recipe plays the roles
+    out.append(_control_claim(v, "X1", PRE_CTL, FIRST_RECIPE.pre, smallest=False))
+    out.append(_control_claim(v, "X2", FT_CTL, FIRST_RECIPE.ft, smallest=True))
+    out.append(_mech_claim(v, PRE))
     return out
 
 
-def _mech_claim(v: _View) -> Claim:
-    """X3: fm-pre-mech zero-shot below both persistence and fm-pre on every actuated dataset."""
+def _mech_claim(v: _View, PRE: str) -> Claim:
+    """X3: fm-pre-mech zero-shot below both persistence and the roles' Pre on every actuated dataset."""
     checks, worse, notes = 0, [], []
     for ds in ACTUATED:
         mech, pers, pre = (v.one(m, ds, 0.0) for m in (PRE_MECH, PERSISTENCE, PRE))

@@ -309,27 +309,31 @@ def build_leaderboard(
         if body:
             sec.tables.append(("", stats_mod.NOTE))
 
-        # the paper's claims are about models trained and tested on one dataset: transfer columns stay out
-        cl = claims_mod.evaluate([e for e in entries if e.train_dataset is None], proto)
-        chead = ["", "finding (docs/paper.md)", "test", "verdict", "evidence"]
-        cbody = [[c.id, c.finding, c.test, c.verdict, c.evidence] for c in cl]
-        md += [
-            "### Claims of the paper",
-            "",
-            tables.md_table(chead, [[r[0], r[1], r[2], f"**{r[3]}**", r[4]] for r in cbody]),
-            "",
-        ]
-        sec.tables.append(
-            (
-                "Claims of the paper",
-                html_mod.Table(
-                    chead,
-                    cbody,
-                    cell_classes=[["", "", "", c.verdict.replace(" ", "-"), ""] for c in cl],
-                    css_id=f"claims-{proto}",
-                ),
+        # the paper's claims are about models trained and tested on one dataset: transfer columns stay out;
+        # one table per recipe and set of baselines with results here (none: no claims table)
+        own = [e for e in entries if e.train_dataset is None]
+        for roles in claims_mod.shown(own, proto):
+            cl = claims_mod.evaluate(own, proto, roles)
+            chead = ["", "finding (docs/paper.md)", "test", "verdict", "evidence"]
+            cbody = [[c.id, c.finding, c.test, c.verdict, c.evidence] for c in cl]
+            ctitle = f"Claims of the paper, {roles.title}"
+            md += [
+                f"### {ctitle}",
+                "",
+                tables.md_table(chead, [[r[0], r[1], r[2], f"**{r[3]}**", r[4]] for r in cbody]),
+                "",
+            ]
+            sec.tables.append(
+                (
+                    ctitle,
+                    html_mod.Table(
+                        chead,
+                        cbody,
+                        cell_classes=[["", "", "", c.verdict.replace(" ", "-"), ""] for c in cl],
+                        css_id=f"claims-{proto}-{roles.slug}",
+                    ),
+                )
             )
-        )
         sections.append(sec)
 
         for ds in sorted({e.dataset for e in entries if e.protocol == proto}):
