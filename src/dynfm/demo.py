@@ -3,7 +3,7 @@
 1. builds the ``small`` preset of every registered dataset (recordings from ``$DYNFM_MIRROR`` or
    upstream) and prints each one's summary;
 2. runs the smoke protocol live for four models that need no long training (persistence, lr,
-   parrot and the shipped fm-pre checkpoint), into ``runs/demo/`` (a rerun resumes);
+   parrot and the shipped fm-pre checkpoint, the second recipe's), into ``runs/demo/`` (a rerun resumes);
 3. validates the committed results (``leaderboard/results/``) against the published manifests
    and protocols, renders the leaderboard and the README's results block from them into
    ``runs/demo/`` and says whether they reproduce the committed ``leaderboard/`` and README
