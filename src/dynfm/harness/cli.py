@@ -31,7 +31,7 @@ def _catalog() -> str:
     models = ", ".join(f"{e.name} ({e.kind})" for e in catalog.entries())
     protos = ", ".join(builtin_protocols()) or "none found (no checkout)"
     return "\n\n".join(
-        textwrap.fill(t, 96)
+        textwrap.fill(t, 96, break_on_hyphens=False)  # a name such as fm-pre-mech stays on one line
         for t in (
             f"built-in models: {models}; 'all' runs every one.",
             f"protocols (benchmark/): {protos}; or the path of a protocol file of your own (docs/protocols.md).",
