@@ -212,7 +212,7 @@ def test_mech_claim_needs_fm_pre_mech_below_persistence_and_fm_pre_everywhere() 
     es.append(_e("persistence", HW, 0.0, 30.0, 30.0, 30.0, "reference"))
     es.append(_e("fm-pre-mech", HW, 0.0, 20.0, 20.0, 20.0, "zero-shot"))
     assert verdicts(es)["X3"] == "holds"
-    es[-1] = _e("fm-pre-mech", HW, 0.0, 40.0, 40.0, 40.0, "zero-shot")  # beats fm-pre, not persistence
+    es[-1] = _e("fm-pre-mech", HW, 0.0, 40.0, 40.0, 40.0, "zero-shot")  # beats fm-pre-r1, not persistence
     assert verdicts(es)["X3"] == "fails"
     ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.FIRST_RECIPE)}
     assert "cartpole-hw: fm-pre-mech 40 vs persistence 30, fm-pre-r1 500" in ev["X3"]
