@@ -1,8 +1,0 @@
-name: fm-pre
-kind: zero-shot
-pretraining_data:
-- rkhs-pretrain
-trained_on_eval_data: false
-n_params: 3350560
-code: dynfm built-in `fm-pre`
-notes: ''
