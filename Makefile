@@ -37,21 +37,26 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) perf/bench_data.py
 
-# The published leaderboard: every built-in model on benchmark/quick.yaml and
-# benchmark/ip02-fewshot.yaml, and the fine-tuning budget study benchmark/ft-budget.yaml for the
-# models it compares, into leaderboard/results/; then the leaderboard and the README's results
-# block. Hours on a 2-core CPU (`dynfm bench plan --protocol quick` prints the matrix); every run
-# is appended as it finishes, so an interrupted `make publish` resumes where it stopped. Run
-# nothing else meanwhile: the trained models' budgets are wall-clock seconds.
-# PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test checks it):
-# the first recipe's fm-pre-r1 / fm-ft-r1 (their committed results) and the second recipe's fm-pre / fm-ft
-# (whose protocols, quick-steps and ip02-fewshot-steps, are not in this loop yet).
-# BUDGET_MODELS: the models of the ft-budget study, which is a study of the first recipe (fm-ft-r1).
-PUBLISH_MODELS ?= persistence parrot oracle lr fm-pre-r1 fm-pre fm-pre-control fm-pre-mech fnn st fm-ft-r1 fm-ft fm-ft-control
-BUDGET_MODELS ?= fm-ft-r1 st fnn lr fm-pre-r1 persistence
+# The published leaderboard, into leaderboard/results/, then the leaderboard and the README's results
+# block. Every run is appended as it finishes, so an interrupted `make publish` resumes where it stopped.
+# * The step-budgeted protocols (benchmark/quick-steps.yaml, ip02-fewshot-steps.yaml): the second
+#   recipe (st, fm-pre, fm-ft), fm-pre-mech, the baselines ours and the paper's, the references.
+#   About 4 h on a 2-core CPU (`dynfm bench plan --protocol quick-steps`); budgets in optimizer
+#   steps, so other jobs may share the CPU (only the recorded seconds change).
+# * The first recipe's protocols (quick.yaml, ip02-fewshot.yaml, and the budget study ft-budget.yaml):
+#   wall-clock budgets, so run nothing else meanwhile.
+# PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test
+# checks it, and that each is in STEP_MODELS or R1_MODELS).
+PUBLISH_MODELS ?= persistence parrot oracle lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control
+STEP_MODELS ?= persistence parrot oracle lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech
+R1_MODELS ?= persistence parrot oracle lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech
+BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
-	for p in quick ip02-fewshot; do for m in $(PUBLISH_MODELS); do \
+	for p in quick-steps ip02-fewshot-steps; do for m in $(STEP_MODELS); do \
+	  $(VENV)/bin/dynfm bench run --model $$m --protocol $$p --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
+	done; done
+	for p in quick ip02-fewshot; do for m in $(R1_MODELS); do \
 	  $(VENV)/bin/dynfm bench run --model $$m --protocol $$p --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
 	done; done
 	for m in $(BUDGET_MODELS); do \

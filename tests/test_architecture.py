@@ -83,6 +83,12 @@ def test_makefile_publishes_the_published_builtins() -> None:
     m = re.search(r"^PUBLISH_MODELS \?= (.+)$", text, re.M)
     assert m, "Makefile: no PUBLISH_MODELS line"
     assert sorted(m.group(1).split()) == sorted(catalog.published())
+    loops = set()
+    for var in ("STEP_MODELS", "R1_MODELS"):
+        got = re.search(rf"^{var} \?= (.+)$", text, re.M)
+        assert got, f"Makefile: no {var} line"
+        loops |= set(got.group(1).split())
+    assert loops == set(catalog.published()), "every published built-in runs on some protocol of make publish"
 
 
 def test_architecture_doc_names_every_builtin() -> None:

@@ -45,6 +45,7 @@ FAST = {
     "lr-paper": {},
     "fnn-paper": {"max_epochs": 2, "steps_per_epoch": 5},
     "st": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "st-r1": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre": {},
     "fm-ft": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre-r1": {},

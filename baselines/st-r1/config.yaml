@@ -1,5 +1,5 @@
-# How `st` is built: dynfm.models.get("st", **options) — st-200k trained from scratch by fit().
-model: st
+# How `st-r1` is built (the first recipe, what `st` was before 2026-12-15): dynfm.models.get("st-r1", **options) — st-200k trained from scratch by fit().
+model: st-r1
 kind: from-scratch
 options:
   config: st-200k         # 8 layers, d_model 48, 4 heads, d_ff 144: 197,408 parameters

@@ -71,9 +71,9 @@ class Roles:
         return f"{self.ft}-vs-{self.lr}"
 
 
-FIRST_RECIPE = Roles(ft="fm-ft-r1", pre="fm-pre-r1", lr="lr", fnn="fnn", st="st", recipe="first recipe")
+FIRST_RECIPE = Roles(ft="fm-ft-r1", pre="fm-pre-r1", lr="lr", fnn="fnn", st="st-r1", recipe="first recipe")
 FIRST_RECIPE_VS_PAPER = Roles(
-    ft="fm-ft-r1", pre="fm-pre-r1", lr="lr-paper", fnn="fnn-paper", st="st", recipe="first recipe"
+    ft="fm-ft-r1", pre="fm-pre-r1", lr="lr-paper", fnn="fnn-paper", st="st-r1", recipe="first recipe"
 )
 SECOND_RECIPE = Roles(ft="fm-ft", pre="fm-pre", lr="lr", fnn="fnn", st="st", recipe="second recipe")
 SECOND_RECIPE_VS_PAPER = Roles(

@@ -24,6 +24,7 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "lr-paper": ("dynfm.models.linear", "LinearRegressionPaper"),
     "fnn-paper": ("dynfm.models.fnn", "FNNPaper"),
     "st": ("dynfm.models.small_transformer", "SmallTransformer"),
+    "st-r1": ("dynfm.models.small_transformer", "SmallTransformerR1"),
     "fm-pre": ("dynfm.models.foundation", "FMPretrained"),
     "fm-ft": ("dynfm.models.foundation", "FMFinetuned"),
     "fm-pre-r1": ("dynfm.models.foundation", "FMPretrainedR1"),
@@ -39,7 +40,7 @@ BUILTINS: dict[str, tuple[str, str]] = {
 # name -> the name it had before a rename. A published protocol never changes its bytes, so the
 # protocols written before 2026-12-15 keep the first recipe's budgets under "fm-ft"; a renamed
 # built-in gets the budget of its former name where a protocol has none under its own (`budget_keys`).
-FORMER_NAMES: dict[str, str] = {"fm-pre-r1": "fm-pre", "fm-ft-r1": "fm-ft"}
+FORMER_NAMES: dict[str, str] = {"fm-pre-r1": "fm-pre", "fm-ft-r1": "fm-ft", "st-r1": "st"}
 # the checkout's baselines/ folder: a card (and config) per built-in, released weights per release
 BASELINES = Path(__file__).resolve().parents[3] / "baselines"
 

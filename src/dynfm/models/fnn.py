@@ -275,7 +275,7 @@ class FNNPaper(FNN):
     """
 
     name = "fnn-paper"
-    published = False  # a row for the paper's findings, run on demand
+    published = True  # rows of the step-budgeted protocols: the claims against the paper's baselines
 
     def __init__(self, **kw: object) -> None:
         if "target" in kw:

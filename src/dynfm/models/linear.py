@@ -178,7 +178,7 @@ class LinearRegressionPaper(LinearRegression):
     """
 
     name = "lr-paper"
-    published = False  # a row for the paper's findings, run on demand
+    published = True  # rows of the step-budgeted protocols: the claims against the paper's baselines
 
     def __init__(self, window: int = 32, max_design_elems: int = 20_000_000) -> None:
         super().__init__(window=window, ridge=0.0, max_design_elems=max_design_elems)

@@ -1,7 +1,13 @@
-"""``st``: the paper's small transformer (``st-200k``), trained from scratch by ``fit``.
+"""The paper's small transformer, trained from scratch by ``fit``: ``st`` and ``st-r1``.
 
 The same network family and predict path as the foundation models (`dynfm.models.transformer_predictor`),
 but fresh weights for every fit and no pretraining.
+
+* ``st``: the second recipe (docs/recipe.md): ``st-200k-r2`` (residual head, level/scale inputs),
+  trained like ``fm-ft`` fine-tunes — a step budget, warm-up 5 % of it, the benchmark's MSE in the
+  training pool's units as loss and as validation, the protocol's context, best-validation weights.
+* ``st-r1``: the first recipe (what ``st`` was before 2026-12-15): ``st-200k``, epochs with early
+  stopping, Huber in context units.
 """
 
 from __future__ import annotations
@@ -15,10 +21,34 @@ from dynfm.models.transformer_predictor import TransformerPredictor
 from dynfm.networks.transformer import DynTransformer, preset
 
 
-class SmallTransformer(TransformerPredictor):
-    """``st``: the paper's small transformer (``st-200k``), trained from scratch on the task."""
+# The second recipe's training of st: the options the st-size ablation fitted (perf/ablate_recipe.py
+# variant `r2`, docs/recipe.md) at the step-budgeted protocols' budget; lr chosen on validation windows.
+ST_R2_TRAIN: dict[str, Any] = {
+    "lr": 1e-3,
+    "steps": 400,
+    "epochs": None,
+    "batch_size": 16,
+    "warmup_frac": 0.05,
+    "min_lr_ratio": 0.1,
+    "weight_decay": 0.05,
+    "state_noise": 0.0,
+    "huber_delta": None,
+    "loss_units": "data",
+    "val_metric": "mse",
+    "seq_len": 64,
+    "ctx_min": 32,
+    "ctx_max": 32,
+    "val_every": 50,
+    "patience": None,
+    "ckpt_every": 10**9,
+    "precision": "auto",
+}
 
-    name = "st"
+
+class SmallTransformerR1(TransformerPredictor):
+    """``st-r1``: the paper's small transformer (``st-200k``) with the first recipe's training."""
+
+    name = "st-r1"
     kind = "from-scratch"
     network_preset = "st-200k"
     published = True
@@ -39,7 +69,7 @@ class SmallTransformer(TransformerPredictor):
 
     def __init__(
         self,
-        config: str = "st-200k",
+        config: str | None = None,
         *,
         seed: int = 0,
         predict_batch_size: int = 256,
@@ -55,10 +85,10 @@ class SmallTransformer(TransformerPredictor):
         **train_kwargs: Any,
     ) -> None:
         torch.manual_seed(seed)
-        self._config_name = config
+        self._config_name = config or self.network_preset
         self._overrides = dict(model_overrides or {})
         super().__init__(
-            DynTransformer(preset(config, **self._overrides)),
+            DynTransformer(preset(self._config_name, **self._overrides)),
             predict_batch_size=predict_batch_size,
             device=device,
             predict_precision=predict_precision,
@@ -76,3 +106,12 @@ class SmallTransformer(TransformerPredictor):
         torch.manual_seed(seed)
         self.model = DynTransformer(preset(self._config_name, **self._overrides)).to(self.device)
         self._train(train, val, seed)
+
+
+class SmallTransformer(SmallTransformerR1):
+    """``st``: the paper's small transformer with the second recipe (``st-200k-r2``, ``ST_R2_TRAIN``)."""
+
+    name = "st"
+    network_preset = "st-200k-r2"
+    train_defaults = dict(ST_R2_TRAIN)
+    standardize_default = True
