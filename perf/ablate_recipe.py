@@ -11,8 +11,9 @@ summed over the state dimensions, mean over the horizon), the step-0 MSE (``mse_
 and persistence's, the optimizer steps run, the wall time, and the MSE of the same weights
 decoded autoregressively (``decode="autoregressive"``: one state at a time, fed back). ``--size st`` trains st-200k from
 scratch (cheap); ``--size fm`` fine-tunes released weights (default: the first recipe's ``fm-pre-r1``;
-``--checkpoint baselines/fm-pre`` for the second recipe's): the architecture options cannot be
-switched on a trained network, so only training options vary.
+``--checkpoint baselines/fm-pre`` for the second recipe's): its architecture is the checkpoint's,
+except an option a variant adds that can be grown onto trained weights (``context_fit``: its new
+input columns start at zero, so step 0 computes what the weights did).
 
 What ships is what this table supports; docs/recipe.md holds the committed table.
 """
@@ -64,6 +65,12 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         "r2-fm-lr1e-4": ({**base, **sched, **mse, **ctx, "lr": 1e-4}, {}, True),
         "r2-fm-lr3e-4": ({**base, **sched, **mse, **ctx, "lr": 3e-4}, {}, True),
         "r2-fm-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {}, True),
+        "r2-fm-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {}, True),
+        # the in-context least-squares feature (`context_fit`): st from scratch with it; fm grown to
+        # it at fine-tuning (its input columns start at zero)
+        "r2-fit": ({**base, **sched, **mse, **ctx}, {**arch_all, "context_fit": True}, True),
+        "r2-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {**arch_all, "context_fit": True}, True),
+        "r2-fm-fit-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {"context_fit": True}, True),
     }
     return out
 
@@ -125,7 +132,7 @@ def main() -> None:
 
     import dynfm
     from dynfm.models.foundation import FMFinetunedR1
-    from dynfm.models.small_transformer import SmallTransformer
+    from dynfm.models.small_transformer import SmallTransformerR1
 
     torch.set_num_threads(args.threads)
     table = variants(args.steps, args.size)
@@ -144,11 +151,9 @@ def main() -> None:
             train_kw = {**train_kw, **({"batch_size": args.batch_size} if args.batch_size else {})}
             train_kw = {**train_kw, **({"val_every": args.val_every} if args.val_every else {})}
             if args.size == "st":
-                model = SmallTransformer(model_overrides=arch, standardize=std, **train_kw)
-            else:
-                if arch:
-                    continue
-                model = FMFinetunedR1(args.checkpoint, standardize=std, **train_kw)
+                model = SmallTransformerR1(model_overrides=arch, standardize=std, **train_kw)
+            else:  # fm: a variant's architecture option (context_fit) is grown onto the weights
+                model = FMFinetunedR1(args.checkpoint, standardize=std, grow=arch or None, **train_kw)
             t0 = time.perf_counter()
             model.fit(train, val, seed=0)
             wall = time.perf_counter() - t0

@@ -106,6 +106,18 @@ def test_resume_skips_finished_runs(tmp_path: Path) -> None:
     assert summary.skipped == 8 and sum(summary.counts.values()) == 0
 
 
+def test_a_fraction_first_run_then_the_rest(tmp_path: Path) -> None:
+    """``fractions`` runs part of the matrix; the rerun without it adds only the missing cells."""
+    run(tmp_path, "Good", fractions=[0.25])
+    first = records(tmp_path, "good")
+    assert first and {r["fraction"] for r in first} == {0.25}
+    summary, _ = run(tmp_path, "Good")
+    assert summary.skipped == len(first) and summary.counts["ok"] == 8 - len(first)
+    assert len({(r["dataset"], r["fraction"], r["repeat"]) for r in records(tmp_path, "good")}) == 8
+    with pytest.raises(KeyError, match="none is a fraction"):
+        run(tmp_path, "Good", fractions=[0.3])
+
+
 def test_cut_last_line_is_repaired_without_losing_other_lines(tmp_path: Path) -> None:
     run(tmp_path, "Good", datasets=["toy-a@v1"])
     path = tmp_path / "results" / "good" / "results.jsonl"

@@ -185,7 +185,7 @@ def test_range_claims_need_repeats() -> None:
 def test_claims_not_measured_without_the_models() -> None:
     es = [e for e in paper_like() if e.model in ("lr", "fnn")]
     assert set(verdicts(es).values()) == {"not measured"}
-    es = [e for e in paper_like() if e.model != "st"]
+    es = [e for e in paper_like() if e.model != claims.FIRST_RECIPE.st]
     assert verdicts(es)["F6"] == "not measured"
 
 

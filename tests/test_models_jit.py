@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.small_transformer import SmallTransformer
+from dynfm.models.small_transformer import SmallTransformerR1 as SmallTransformer  # the plain network: the tests are about the predict path
 
 
 def test_jit_predictions_equal_eager_and_follow_refits() -> None:

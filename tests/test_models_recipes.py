@@ -61,7 +61,7 @@ def test_fm_ft_loads_the_second_recipes_network_and_fine_tunes_with_r2() -> None
     assert models.get("fm-pre").checkpoint_sha256 == ft.checkpoint_sha256
     assert FMFinetuned.train_defaults == R2_FINETUNE and FMFinetuned.standardize_default is True
     assert FMFinetuned.network_preset == "fm-3.4m-r2"
-    assert ft.standardize is True and ft.train_kwargs["steps"] == 500
+    assert ft.standardize is True and ft.train_kwargs["steps"] == 400
 
 
 def test_the_catalog_says_which_weights_each_recipe_loads() -> None:
@@ -96,3 +96,23 @@ def test_the_renamed_results_folders_hold_only_the_new_name(folder: str, former:
     for name in ("fm-pre", "fm-ft"):
         if (RESULTS / name).exists():
             assert r1 not in {r.get("checkpoint_sha256") for r in _records(name)}
+
+
+@pytest.mark.parametrize("name", ["st", "st-r1"])
+def test_the_small_transformers_cards_state_their_classs_defaults(name: str) -> None:
+    options = yaml.safe_load((REPO / "baselines" / name / "config.yaml").read_text())["options"]
+    cls = catalog.builtin_class(name)
+    assert options.pop("config") == cls.network_preset
+    differ = {k: (v, cls.train_defaults[k]) for k, v in options.items() if cls.train_defaults.get(k, v) != v}
+    assert not differ and set(options) <= set(cls.train_defaults), differ
+
+
+def test_st_is_the_second_recipe_and_st_r1_holds_the_first_recipes_results() -> None:
+    st, st_r1 = catalog.builtin_class("st")(), catalog.builtin_class("st-r1")()
+    assert st.cfg.residual and st.cfg.level_scale and st.standardize
+    assert not (st_r1.cfg.residual or st_r1.cfg.level_scale or st_r1.standardize)
+    # the step-budgeted protocols give st the very budget they give fm-ft
+    assert st.train_kwargs["steps"] == 400 and st.train_kwargs["epochs"] is None
+    recs = _records("st-r1")
+    assert recs and {r["model"] for r in recs} == {"st-r1"}
+    assert "renamed from st" in yaml.safe_load((RESULTS / "st-r1" / "submission.yaml").read_text())["notes"]

@@ -3,13 +3,13 @@
 model: fm-ft-mech
 kind: fine-tuned
 options:
-  lr: 0.0003
-  steps: 500              # a step budget: the data is cycled, so it does not shrink with the pool
+  lr: 0.001               # R2_FINETUNE: chosen on validation windows for fm-ft (docs/recipe.md)
+  steps: 400              # a step budget: the data is cycled, so it does not shrink with the pool
   epochs: null
-  batch_size: 32
+  batch_size: 16          # 400 × 16: the step-budgeted protocols' budget, the same as st's
   warmup_frac: 0.05       # warm-up = 5 % of the planned steps
   weight_decay: 0.01
-  state_noise: 0.0
+  state_noise: 0.05       # Gaussian noise on the observed input states (normalized units), as in the grid
   huber_delta: null       # MSE ...
   loss_units: data        # ... in the pool-standardized units of the benchmark's nmse
   val_metric: mse         # validation and the kept weights on the benchmark's MSE

@@ -81,6 +81,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             name=args.name,
             kind=args.kind,
             datasets=args.datasets,
+            fractions=args.fractions,
             engine=args.engine,
             workers=args.workers,
             address=args.address,
@@ -145,6 +146,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--protocol", default="smoke", help=f"{protos} | path/to/protocol.yaml (default smoke)")
     p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
+    p.add_argument(
+        "--fractions",
+        nargs="+",
+        type=float,
+        metavar="F",
+        help="only these training fractions (e.g. 0.02; 0 = the zero-shot cells); a later run fills in the rest",
+    )
     p.add_argument("--engine", choices=("local", "ray"), default="local")
     p.add_argument(
         "--workers",

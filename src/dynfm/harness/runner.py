@@ -141,6 +141,7 @@ def run_benchmark(
     name: str | None = None,
     kind: str | None = None,
     datasets: list[str] | None = None,
+    fractions: list[float] | None = None,
     engine: str = "local",
     workers: int = 1,
     address: str | None = None,
@@ -152,6 +153,9 @@ def run_benchmark(
     device: str | None = None,
 ) -> RunSummary:
     """Run (or resume) the protocol's matrix for one model; returns what was done.
+
+    ``datasets`` / ``fractions`` run part of the matrix (e.g. every dataset's 2 % cells first); the
+    records are those of the whole matrix, and a later run without them fills in the rest.
 
     ``loader(spec, split, **kw)`` replaces ``dynfm.load_dataset`` (tests, custom data sources).
     """
@@ -185,6 +189,12 @@ def run_benchmark(
             rf.rewrite(records)
         done = {run_key(r) for r in records}
         cells = [Cell(d, f, r, protocol.seed + r) for d, f, r in protocol.cells(zero_shot, datasets)]
+        if fractions:
+            wanted = {round(float(f), 6) for f in fractions}
+            known = sorted({round(c.fraction, 6) for c in cells})
+            if not wanted & set(known):
+                raise KeyError(f"--fractions {sorted(wanted)}: none is a fraction of protocol {protocol.name} ({known})")
+            cells = [c for c in cells if round(c.fraction, 6) in wanted]
         if datasets and not cells:
             raise KeyError(
                 f"--datasets {datasets}: none of them is in protocol {protocol.name} "

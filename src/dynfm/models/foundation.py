@@ -28,19 +28,24 @@ from typing import Any
 from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.transformer_predictor import TransformerPredictor
 from dynfm.networks.model_folder import load_pretrained
+from dynfm.networks.transformer import DynTransformer, TransformerConfig
 
 # Fine-tuning of the second recipe (docs/recipe.md): a step budget that does not shrink with the
 # training set, warm-up 5 % of it, the benchmark's MSE as loss (pool-standardized units) and as
-# validation (dataset units), the protocol's context, best-validation weights.
+# validation (dataset units), the protocol's context, best-validation weights. The values are the
+# fm-size grid's (perf/ablate_recipe.py --size fm --steps 400 --batch-size 16 --val-every 50,
+# variants r2-fm-lr*, docs/recipe.md): lr 1e-3 had the lowest validation MSE on all four paper
+# datasets of lr 1e-4 / 3e-4 / 1e-3; state noise 0.05 as in that grid; 400 × 16 is the budget of
+# the step-budgeted protocols, the same as st's.
 R2_FINETUNE: dict[str, Any] = {
-    "lr": 3e-4,
-    "steps": 500,
+    "lr": 1e-3,
+    "steps": 400,
     "epochs": None,
-    "batch_size": 32,
+    "batch_size": 16,
     "warmup_frac": 0.05,
     "min_lr_ratio": 0.1,
     "weight_decay": 0.01,
-    "state_noise": 0.0,
+    "state_noise": 0.05,
     "huber_delta": None,
     "loss_units": "data",
     "val_metric": "mse",
@@ -86,6 +91,8 @@ class FMFinetunedR1(TransformerPredictor):
     pretraining_data = ["rkhs-pretrain"]
     release = "fm-pre-r1"
     network_preset = "fm-3.4m"  # the network of the released weights
+    # architecture options grown onto the released weights before fine-tuning (None: none)
+    grow_default: dict[str, Any] | None = None
     train_defaults = {
         "lr": 1e-4,
         "epochs": 10.0,
@@ -114,11 +121,21 @@ class FMFinetunedR1(TransformerPredictor):
         verbose: bool = False,
         standardize: bool | None = None,
         decode: str = "direct",
+        grow: dict[str, Any] | None = None,
         **train_kwargs: Any,
     ) -> None:
+        grow = self.grow_default if grow is None else grow
         model, meta = load_pretrained(checkpoint, self.release)
         self.checkpoint_info = meta.get("info", {})
         self.checkpoint_sha256 = (meta.get("weights") or {}).get("sha256")  # the weights fine-tuning starts from
+        if grow:
+            # Architecture options switched on before fine-tuning (e.g. {"context_fit": True}): the
+            # released network grown by `load_grown`, its new input columns at zero, so step 0
+            # computes what the released weights do and fine-tuning learns to read the new inputs.
+            grown = DynTransformer(TransformerConfig(**{**model.cfg.to_dict(), **grow}))
+            grown.load_grown(model.state_dict(), model.cfg)
+            model = grown
+        self.grow = dict(grow or {})
         self._pretrained = {k: v.detach().clone() for k, v in model.state_dict().items()}
         super().__init__(
             model,
