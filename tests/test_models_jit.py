@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.small_transformer import SmallTransformerR1 as SmallTransformer  # the plain network: the tests are about the predict path
+
+# the first recipe's plain network: these tests are about the predict path, not the recipe
+from dynfm.models.small_transformer import SmallTransformerR1 as SmallTransformer
 
 
 def test_jit_predictions_equal_eager_and_follow_refits() -> None:

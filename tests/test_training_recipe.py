@@ -151,7 +151,8 @@ def test_context_fit_is_causal_reads_the_inputs_and_grows_from_the_second_recipe
     moved = (build_features(x, flipped, 32, fit_cfg).feats - w.feats)[..., -fit_cfg.max_dx :].abs()
     assert moved[:, 41:].max() > 10 * moved[:, :32].max()
     fit = w.feats[:, :31, -fit_cfg.max_dx :][..., :2]
-    one_step, stay = ((fit - w.x_norm[:, 1:32, :2]) ** 2).mean(), ((w.x_norm[:, :31, :2] - w.x_norm[:, 1:32, :2]) ** 2).mean()
+    one_step = ((fit - w.x_norm[:, 1:32, :2]) ** 2).mean()
+    stay = ((w.x_norm[:, :31, :2] - w.x_norm[:, 1:32, :2]) ** 2).mean()
     assert one_step < 0.05 * stay
     old = DynTransformer(TINY_R2).eval()
     grown = DynTransformer(fit_cfg).eval()

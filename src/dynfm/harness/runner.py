@@ -193,7 +193,9 @@ def run_benchmark(
             wanted = {round(float(f), 6) for f in fractions}
             known = sorted({round(c.fraction, 6) for c in cells})
             if not wanted & set(known):
-                raise KeyError(f"--fractions {sorted(wanted)}: none is a fraction of protocol {protocol.name} ({known})")
+                raise KeyError(
+                    f"--fractions {sorted(wanted)}: none is a fraction of protocol {protocol.name} ({known})"
+                )
             cells = [c for c in cells if round(c.fraction, 6) in wanted]
         if datasets and not cells:
             raise KeyError(

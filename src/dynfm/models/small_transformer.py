@@ -20,7 +20,6 @@ from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.transformer_predictor import TransformerPredictor
 from dynfm.networks.transformer import DynTransformer, preset
 
-
 # The second recipe's training of st: the options the st-size ablation fitted (perf/ablate_recipe.py
 # variant `r2`, docs/recipe.md) at the step-budgeted protocols' budget; lr chosen on validation windows.
 ST_R2_TRAIN: dict[str, Any] = {
