@@ -1,11 +1,11 @@
 # How `st` is built (the second recipe, docs/recipe.md): dynfm.models.get("st", **options) —
-# st-200k-r2 (residual head, level/scale inputs) trained from scratch by fit() with ST_R2_TRAIN
+# st-200k-r2-fit (residual head, level/scale inputs, the in-context fit) trained from scratch by fit() with ST_R2_TRAIN
 # (src/dynfm/models/small_transformer.py), in the training pool's units. The first recipe's is st-r1.
 model: st
 kind: from-scratch
 options:
-  config: st-200k-r2      # 8 layers, d_model 48, 4 heads, d_ff 144, residual head, level/scale inputs
-  lr: 0.001               # chosen on validation windows (perf/ablate_recipe.py --size st; docs/recipe.md)
+  config: st-200k-r2-fit  # 8 layers, d_model 48, 4 heads, d_ff 144; residual head, level/scale and in-context-fit inputs
+  lr: 0.003               # chosen on validation windows (perf/ablate_recipe.py --size st; docs/recipe.md)
   steps: 400              # a step budget: the data is cycled, so it does not shrink with the pool
   epochs: null
   batch_size: 16          # the same steps and batch as fm-ft gets in every step-budgeted protocol

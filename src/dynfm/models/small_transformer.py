@@ -3,7 +3,8 @@
 The same network family and predict path as the foundation models (`dynfm.models.transformer_predictor`),
 but fresh weights for every fit and no pretraining.
 
-* ``st``: the second recipe (docs/recipe.md): ``st-200k-r2`` (residual head, level/scale inputs),
+* ``st``: the second recipe (docs/recipe.md): ``st-200k-r2-fit`` (residual head, level/scale inputs,
+  the in-context least-squares fit as an input),
   trained like ``fm-ft`` fine-tunes — a step budget, warm-up 5 % of it, the benchmark's MSE in the
   training pool's units as loss and as validation, the protocol's context, best-validation weights.
 * ``st-r1``: the first recipe (what ``st`` was before 2026-12-15): ``st-200k``, epochs with early
@@ -20,10 +21,11 @@ from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.transformer_predictor import TransformerPredictor
 from dynfm.networks.transformer import DynTransformer, preset
 
-# The second recipe's training of st: the options the st-size ablation fitted (perf/ablate_recipe.py
-# variant `r2`, docs/recipe.md) at the step-budgeted protocols' budget; lr chosen on validation windows.
+# The second recipe's training of st: the st-size grid's best (perf/ablate_recipe.py --size st --steps 400
+# --batch-size 16, variant `r2-fit-lr3e-3`, docs/recipe.md): the lowest validation MSE on three of the
+# four paper datasets and second on cartpole-hw, at the step-budgeted protocols' budget.
 ST_R2_TRAIN: dict[str, Any] = {
-    "lr": 1e-3,
+    "lr": 3e-3,
     "steps": 400,
     "epochs": None,
     "batch_size": 16,
@@ -108,9 +110,9 @@ class SmallTransformerR1(TransformerPredictor):
 
 
 class SmallTransformer(SmallTransformerR1):
-    """``st``: the paper's small transformer with the second recipe (``st-200k-r2``, ``ST_R2_TRAIN``)."""
+    """``st``: the paper's small transformer with the second recipe (``st-200k-r2-fit``, ``ST_R2_TRAIN``)."""
 
     name = "st"
-    network_preset = "st-200k-r2"
+    network_preset = "st-200k-r2-fit"
     train_defaults = dict(ST_R2_TRAIN)
     standardize_default = True
