@@ -82,6 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             kind=args.kind,
             datasets=args.datasets,
             fractions=args.fractions,
+            threads=args.threads,
             engine=args.engine,
             workers=args.workers,
             address=args.address,
@@ -152,6 +153,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         metavar="F",
         help="only these training fractions (e.g. 0.02; 0 = the zero-shot cells); a later run fills in the rest",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="local engine: torch threads per worker (default: the CPU count / --workers); "
+        "1 when other jobs share the CPU",
     )
     p.add_argument("--engine", choices=("local", "ray"), default="local")
     p.add_argument(

@@ -82,11 +82,15 @@ def run_local(
     on_start: Callable[[Cell], None],
     cache: DataCache,
     budget: dict[str, Any],
+    threads: int | None = None,
 ) -> None:
-    """N child processes at a time; each run's fit and predict are killed at their deadlines."""
+    """N child processes at a time; each run's fit and predict are killed at their deadlines.
+
+    ``threads``: torch threads per child (default: the CPU count divided by ``workers``).
+    """
     ctx = _mp_context()
     pass_spec = model if ctx.get_start_method() == "fork" else None
-    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
     queue = list(cells)
     running: list[_Job] = []
     try:

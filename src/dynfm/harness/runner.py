@@ -142,6 +142,7 @@ def run_benchmark(
     kind: str | None = None,
     datasets: list[str] | None = None,
     fractions: list[float] | None = None,
+    threads: int | None = None,
     engine: str = "local",
     workers: int = 1,
     address: str | None = None,
@@ -270,6 +271,7 @@ def run_benchmark(
                     on_start=on_start,
                     cache=cache,
                     budget=budget,
+                    threads=threads,
                 )
             elif engine == "ray":
                 run_ray(
