@@ -26,7 +26,7 @@ def test_quick_protocol_counts_and_steps() -> None:
     assert fit_steps("fm-ft-r1", n, {}) == math.ceil(10 * 400 / 64)
     assert fit_steps("fm-ft-r1", 20000, {}) == 3000
     # the second recipe's fm-ft: a step budget that does not shrink with the pool
-    assert fit_steps("fm-ft", n, {}) == fit_steps("fm-ft", 20000, {}) == 500
+    assert fit_steps("fm-ft", n, {}) == fit_steps("fm-ft", 20000, {}) == 400
     assert plans["lr"].steps == 0 and plans["fm-ft-r1"].steps > 0
 
 
