@@ -71,6 +71,7 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         "r2-fit": ({**base, **sched, **mse, **ctx}, {**arch_all, "context_fit": True}, True),
         "r2-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {**arch_all, "context_fit": True}, True),
         "r2-fm-fit-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {"context_fit": True}, True),
+        "r2-fm-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {"context_fit": True}, True),
     }
     return out
 

@@ -60,8 +60,16 @@ def test_fm_ft_loads_the_second_recipes_network_and_fine_tunes_with_r2() -> None
     assert ft.checkpoint_sha256 != models.get("fm-ft-r1").checkpoint_sha256
     assert models.get("fm-pre").checkpoint_sha256 == ft.checkpoint_sha256
     assert FMFinetuned.train_defaults == R2_FINETUNE and FMFinetuned.standardize_default is True
-    assert FMFinetuned.network_preset == "fm-3.4m-r2"
+    assert FMFinetuned.network_preset == "fm-3.4m-r2-fit"
     assert ft.standardize is True and ft.train_kwargs["steps"] == 400
+    # the in-context fit is grown onto the released weights: at step 0 it changes nothing
+    assert ft.model.cfg.context_fit and not models.get("fm-pre").model.cfg.context_fit
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((3, 32, 4)).astype(np.float32).cumsum(1) * 0.1
+    u, uf = rng.standard_normal((3, 32, 1)).astype(np.float32), rng.standard_normal((3, 32, 1)).astype(np.float32)
+    np.testing.assert_allclose(ft.predict(x, u, uf), models.get("fm-pre").predict(x, u, uf), rtol=1e-4, atol=1e-4)
 
 
 def test_the_catalog_says_which_weights_each_recipe_loads() -> None:

@@ -239,7 +239,7 @@ def test_step_budget_runs_every_planned_step_whatever_the_pool_size(data) -> Non
     info = model.fit_info()
     assert info is not None
     assert info["steps"] == info["steps_planned"] == 7 and info["stopped_by"] == "schedule"
-    assert info["warmup_steps"] == 2 and info["peak_lr"] == pytest.approx(1e-3)
+    assert info["warmup_steps"] == 2 and info["peak_lr"] == pytest.approx(SmallTransformer.train_defaults["lr"])
 
 
 def test_standardized_predictor_scores_in_the_dataset_units(data) -> None:

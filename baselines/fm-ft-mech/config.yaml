@@ -3,7 +3,7 @@
 model: fm-ft-mech
 kind: fine-tuned
 options:
-  lr: 0.001               # R2_FINETUNE: chosen on validation windows for fm-ft (docs/recipe.md)
+  lr: 0.003               # chosen on validation windows: the fm-size grid of docs/recipe.md
   steps: 400              # a step budget: the data is cycled, so it does not shrink with the pool
   epochs: null
   batch_size: 16          # 400 × 16: the step-budgeted protocols' budget, the same as st's

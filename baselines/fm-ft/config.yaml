@@ -4,7 +4,7 @@
 model: fm-ft
 kind: fine-tuned
 options:
-  lr: 0.001               # chosen on validation windows: the fm-size grid of docs/recipe.md (1e-4 / 3e-4 / 1e-3)
+  lr: 0.003               # chosen on validation windows: the fm-size grid of docs/recipe.md
   # learning-rate grid: see docs/recipe.md
   steps: 400              # a step budget: the data is cycled, so it does not shrink with the pool
   epochs: null

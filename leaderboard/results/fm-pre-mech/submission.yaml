@@ -4,6 +4,6 @@ pretraining_data:
 - rkhs-pretrain
 - rkhs-mech
 trained_on_eval_data: false
-n_params: 3355680
+n_params: 3357728
 code: dynfm built-in `fm-pre-mech`
 notes: ''

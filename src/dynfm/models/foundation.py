@@ -26,7 +26,7 @@ from __future__ import annotations
 from typing import Any
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.transformer_predictor import TransformerPredictor
+from dynfm.models.transformer_predictor import R2_TRAINING, TransformerPredictor
 from dynfm.networks.model_folder import load_pretrained
 from dynfm.networks.transformer import DynTransformer, TransformerConfig
 
@@ -34,30 +34,10 @@ from dynfm.networks.transformer import DynTransformer, TransformerConfig
 # training set, warm-up 5 % of it, the benchmark's MSE as loss (pool-standardized units) and as
 # validation (dataset units), the protocol's context, best-validation weights. The values are the
 # fm-size grid's (perf/ablate_recipe.py --size fm --steps 400 --batch-size 16 --val-every 50,
-# variants r2-fm-lr*, docs/recipe.md): lr 1e-3 had the lowest validation MSE on all four paper
-# datasets of lr 1e-4 / 3e-4 / 1e-3; state noise 0.05 as in that grid; 400 × 16 is the budget of
-# the step-budgeted protocols, the same as st's.
-R2_FINETUNE: dict[str, Any] = {
-    "lr": 1e-3,
-    "steps": 400,
-    "epochs": None,
-    "batch_size": 16,
-    "warmup_frac": 0.05,
-    "min_lr_ratio": 0.1,
-    "weight_decay": 0.01,
-    "state_noise": 0.05,
-    "huber_delta": None,
-    "loss_units": "data",
-    "val_metric": "mse",
-    "seq_len": 64,
-    "ctx_min": 32,
-    "ctx_max": 32,
-    "val_context": 32,
-    "val_every": 50,
-    "patience": None,
-    "ckpt_every": 10**9,
-    "precision": "auto",
-}
+# docs/recipe.md): with the in-context fit grown on (`FMFinetuned.grow_default`), lr 3e-3 has the
+# lowest rank sum over the four paper datasets' validation MSE; state noise 0.05 as in that grid;
+# 400 × 16 is the budget of the step-budgeted protocols, the same as st's.
+R2_FINETUNE: dict[str, Any] = {**R2_TRAINING, "lr": 3e-3, "weight_decay": 0.01, "state_noise": 0.05, "val_context": 32}
 
 
 class FMPretrainedR1(TransformerPredictor):
@@ -174,7 +154,10 @@ class FMFinetuned(FMFinetunedR1):
 
     name = "fm-ft"
     release = "fm-pre"
-    network_preset = "fm-3.4m-r2"
+    network_preset = "fm-3.4m-r2-fit"  # the released fm-3.4m-r2 weights, grown with the in-context fit
+    # The fm-size grid (docs/recipe.md): the in-context fit grown onto fm-pre at fine-tuning, at lr
+    # 3e-3, had the lowest rank sum over the four paper datasets' validation windows.
+    grow_default = {"context_fit": True}
     train_defaults = dict(R2_FINETUNE)
     standardize_default = True
 

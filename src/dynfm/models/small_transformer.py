@@ -18,32 +18,13 @@ from typing import Any
 import torch
 
 from dynfm.data.trajectory import TrajectorySet
-from dynfm.models.transformer_predictor import TransformerPredictor
+from dynfm.models.transformer_predictor import R2_TRAINING, TransformerPredictor
 from dynfm.networks.transformer import DynTransformer, preset
 
 # The second recipe's training of st: the st-size grid's best (perf/ablate_recipe.py --size st --steps 400
 # --batch-size 16, variant `r2-fit-lr3e-3`, docs/recipe.md): the lowest validation MSE on three of the
 # four paper datasets and second on cartpole-hw, at the step-budgeted protocols' budget.
-ST_R2_TRAIN: dict[str, Any] = {
-    "lr": 3e-3,
-    "steps": 400,
-    "epochs": None,
-    "batch_size": 16,
-    "warmup_frac": 0.05,
-    "min_lr_ratio": 0.1,
-    "weight_decay": 0.05,
-    "state_noise": 0.0,
-    "huber_delta": None,
-    "loss_units": "data",
-    "val_metric": "mse",
-    "seq_len": 64,
-    "ctx_min": 32,
-    "ctx_max": 32,
-    "val_every": 50,
-    "patience": None,
-    "ckpt_every": 10**9,
-    "precision": "auto",
-}
+ST_R2_TRAIN: dict[str, Any] = {**R2_TRAINING, "lr": 3e-3, "weight_decay": 0.05, "state_noise": 0.0}
 
 
 class SmallTransformerR1(TransformerPredictor):

@@ -99,6 +99,30 @@ class _ShapeCachedNet:
         return self.owner._jit_net(feats)(feats)
 
 
+# The training options the second recipe's transformers share (docs/recipe.md): a step budget that
+# does not shrink with the training set (400 steps of 16 windows, the step-budgeted protocols'
+# budget), warm-up 5 % of it, cosine decay to 0.1 × lr, the benchmark's MSE in the training pool's
+# units as loss and as validation, the protocol's context, best-validation weights. `R2_FINETUNE`
+# (fm-ft) and `ST_R2_TRAIN` (st) add their learning rate, weight decay and state noise.
+R2_TRAINING: dict[str, Any] = {
+    "steps": 400,
+    "epochs": None,
+    "batch_size": 16,
+    "warmup_frac": 0.05,
+    "min_lr_ratio": 0.1,
+    "huber_delta": None,
+    "loss_units": "data",
+    "val_metric": "mse",
+    "seq_len": 64,
+    "ctx_min": 32,
+    "ctx_max": 32,
+    "val_every": 50,
+    "patience": None,
+    "ckpt_every": 10**9,
+    "precision": "auto",
+}
+
+
 class TransformerPredictor(BuiltinModel):
     """Shared fit and predict path of the transformer predictors (``st``, ``fm-*``)."""
 
