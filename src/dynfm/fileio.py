@@ -136,3 +136,13 @@ def make_temp_dir(parent: str | os.PathLike[str], prefix: str) -> Path:
     tmp = parent / f"{prefix}.{os.getpid()}.{secrets.token_hex(4)}"
     tmp.mkdir()
     return tmp
+
+
+def read_yaml(path: Path, error: type[Exception]) -> object:
+    """``yaml.safe_load`` of a file (no code runs); malformed YAML is ``error("<path>: invalid YAML (…)")``."""
+    import yaml  # only the readers of protocol and submission files need it
+
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: invalid YAML ({exc})") from exc

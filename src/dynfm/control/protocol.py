@@ -49,11 +49,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from dynfm.control.mpc import MPPIConfig
 from dynfm.control.tasks import ControlConfigError, Task, field_error, parse_task
 from dynfm.data import registry
+from dynfm.fileio import read_yaml
 
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 DATASET_RE = re.compile(r"^[a-z0-9][a-z0-9-]*@v[0-9]+$")
@@ -254,8 +253,5 @@ def find_control_protocol(name_or_path: str | os.PathLike) -> Path:
 def load_control_protocol(name_or_path: str | os.PathLike) -> ControlProtocol:
     """Load and validate a control protocol by name or path (``yaml.safe_load``: no code runs)."""
     path = find_control_protocol(name_or_path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ControlConfigError(f"{path}: invalid YAML ({exc})") from exc
+    raw = read_yaml(path, ControlConfigError)
     return parse_control_protocol(raw, str(path))

@@ -12,8 +12,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-import yaml
-
+from dynfm.fileio import read_yaml
 from dynfm.harness.protocol import Protocol, ProtocolError, parse_protocol
 
 
@@ -52,10 +51,7 @@ def find_protocol(name_or_path: str | os.PathLike) -> Path:
 def load_protocol(name_or_path: str | os.PathLike) -> Protocol:
     """Load and validate a protocol by profile name or path (``yaml.safe_load``: no code runs)."""
     path = find_protocol(name_or_path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ProtocolError(f"{path}: invalid YAML ({exc})") from exc
+    raw = read_yaml(path, ProtocolError)
     return parse_protocol(raw, str(path))
 
 

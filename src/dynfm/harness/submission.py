@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from dynfm.fileio import atomic_write_text
+from dynfm.fileio import atomic_write_text, read_yaml
 
 KINDS = ("zero-shot", "fine-tuned", "from-scratch", "reference", "training-free")
 KIND_MEANING = {
@@ -151,8 +151,5 @@ def load_submission(path: str | Path) -> Submission:
         path = path / FILENAME
     if not path.exists():
         raise FileNotFoundError(f"{path}: submission.yaml not found")
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise SubmissionError(f"{path}: invalid YAML ({exc})") from exc
+    raw = read_yaml(path, SubmissionError)
     return parse_submission(raw, str(path))

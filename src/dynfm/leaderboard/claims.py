@@ -151,6 +151,13 @@ def _ft_best_everywhere(
     return HOLDS, f"Ft has the {what} in all {checks} (dataset, fraction) cells"
 
 
+def _tally(checks: int, notes: list[str], bad: list[str], missing: str, bad_says: str) -> tuple[str, str]:
+    """A per-dataset claim's verdict: not measured without a check, fails if any dataset is bad."""
+    if not checks:
+        return NOT_MEASURED, missing
+    return (FAILS if bad else HOLDS), "; ".join(notes) + (f" — {bad_says} {', '.join(bad)}" if bad else "")
+
+
 def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
     """The claims table of one protocol, with ``roles`` playing Ft, Pre, LR, FNN and ST."""
     FT, PRE, LR, FNN, ST = roles.ft, roles.pre, roles.lr, roles.fnn, roles.st  # the paper's role names
@@ -231,11 +238,8 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
         notes.append(f"{ds}: Pre {fmt(p.median)} vs " + ", ".join(f"{e.model} {fmt(e.median)}" for e in rivals))
         if any(p.median <= e.median for e in rivals):  # Pre as good as a trained model: competitive
             fails.append(ds)
-    if not checks:
-        verdict, ev = NOT_MEASURED, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs"
-    else:
-        verdict = FAILS if fails else HOLDS
-        ev = "; ".join(notes) + (f" — Pre competitive on {', '.join(fails)}" if fails else "")
+    verdict, ev = _tally(checks, notes, fails, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs",
+                         "Pre competitive on")
     out.append(
         Claim(
             "F5",
@@ -288,11 +292,10 @@ def _mech_claim(v: _View, PRE: str) -> Claim:
         )
         if mech.median >= min(pers.median, pre.median):
             worse.append(ds)
-    if not checks:
-        verdict, ev = NOT_MEASURED, f"needs {PRE_MECH}, {PERSISTENCE} and {PRE} zero-shot on a dataset with inputs"
-    else:
-        verdict = FAILS if worse else HOLDS
-        ev = "; ".join(notes) + (f" — not below both on {', '.join(worse)}" if worse else "")
+    verdict, ev = _tally(
+        checks, notes, worse, f"needs {PRE_MECH}, {PERSISTENCE} and {PRE} zero-shot on a dataset with inputs",
+        "not below both on",
+    )
     return Claim(
         "X3",
         "(beyond the paper) Pretraining on mechanical fields with inputs makes zero-shot prediction useful "
@@ -320,11 +323,7 @@ def _control_claim(v: _View, cid: str, ctl: str, base: str, *, smallest: bool) -
         if a.median >= b.median:
             worse.append(ds)
     where = "at the smallest fraction" if smallest else "zero-shot"
-    if not checks:
-        verdict, ev = NOT_MEASURED, f"needs {ctl} and {base} on a dataset with inputs"
-    else:
-        verdict = FAILS if worse else HOLDS
-        ev = "; ".join(notes) + (f" — not better on {', '.join(worse)}" if worse else "")
+    verdict, ev = _tally(checks, notes, worse, f"needs {ctl} and {base} on a dataset with inputs", "not better on")
     what = "fine-tuned" if smallest else "zero-shot"
     return Claim(
         cid,
