@@ -47,9 +47,9 @@ bench: $(STAMP)
 #   wall-clock budgets, so run nothing else meanwhile.
 # PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test
 # checks it, and that each is in STEP_MODELS or R1_MODELS).
-PUBLISH_MODELS ?= persistence parrot oracle lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control
-STEP_MODELS ?= persistence parrot oracle lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech
-R1_MODELS ?= persistence parrot oracle lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech
+PUBLISH_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control
+STEP_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech
+R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech
 BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)

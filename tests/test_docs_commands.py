@@ -183,6 +183,8 @@ def test_documented_commands_run(
         argv.append("--no-progress")
     if argv[:2] == ["datasets", "build"]:
         argv.append("--quiet")
+    if argv[:2] == ["bench", "plan"] and "--device" not in argv:
+        argv.append("--no-timing")  # timing a step is test_harness_plan's; here the command and its counts
     rc = main(argv)
     out = capsys.readouterr()
     assert rc == 0, f"{where}: `{cmd}` exited {rc}:\n{out.out}\n{out.err}"

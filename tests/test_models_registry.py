@@ -57,6 +57,7 @@ FAST = {
     "persistence": {},
     "parrot": {},
     "oracle": {},
+    "context-lr": {},
 }
 
 

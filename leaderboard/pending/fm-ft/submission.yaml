@@ -3,6 +3,6 @@ kind: fine-tuned
 pretraining_data:
 - rkhs-pretrain
 trained_on_eval_data: false
-n_params: null
+n_params: 3357728
 code: dynfm built-in `fm-ft`
 notes: ''

@@ -63,42 +63,58 @@ def cost_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, flo
     return out
 
 
-def markdown(records: list[dict[str, Any]], protocol: str | None = None) -> str:
-    """The closed-loop table (and the correlation line) as Markdown."""
-    rs = rows(records, protocol)
-    head = (
-        "| controller | kind | success | mean cost | median cost | violation steps | errored | "
-        "step p50 ms | step p99 ms | open-loop MSE (val) | open-loop MSE (leaderboard) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
-    )
-    lines = []
-    for r in rs:
+HEADER = [
+    "controller", "kind", "success", "mean cost", "median cost", "violation steps", "errored",
+    "step p50 ms", "step p99 ms", "open-loop MSE (val)", "open-loop MSE (leaderboard)",
+]
+
+
+def table(records: list[dict[str, Any]], protocol: str | None = None) -> list[list[str]]:
+    """The closed-loop table's rows (columns `HEADER`), best first: the report's and the leaderboard's."""
+    out = []
+    for r in rows(records, protocol):
         if r.get("status") != "ok":
-            why = str(r.get("error"))[:80]
-            lines.append(f"| {label(r)} | {r.get('kind')} | failed: {why} |" + "  |" * 8)
+            out.append([label(r), str(r.get("kind")), f"failed: {str(r.get('error'))[:80]}", *[""] * 8])
             continue
         ol = r.get("open_loop") or {}
         lb = (ol.get("leaderboard") or {}).get("median_mse")
-        lines.append(
-            f"| {label(r)} | {r.get('kind')} | {r['success_rate']:.0%} ({r['n_episodes'] - r['failed_episodes']}/"
-            f"{r['n_episodes']}) | {_fmt(r.get('mean_cost'))} | {_fmt(r.get('median_cost'))} | "
-            f"{r.get('violation_steps')} | {r.get('errored_episodes', 0)} | {_fmt(r.get('latency_p50_ms'), '.2f')} | "
-            f"{_fmt(r.get('latency_p99_ms'), '.2f')} | {_fmt(ol.get('mse'))} | {_fmt(lb)} |"
-        )
-    rho, p, n = spearman(rs)
-    corr = (
-        f"Spearman rank correlation of open-loop MSE (val) and mean closed-loop cost over {n} MPC rows: "
-        f"ρ = {rho:.3f} (p = {p:.3g})." if rho is not None and not math.isnan(rho)
-        else f"Spearman rank correlation: not measured ({n} MPC rows with both numbers; it needs >= 3 and "
-        "some spread)."
-    )
-    proto = {r.get("protocol") for r in rs}
-    hosts = sorted({r.get("host", "") for r in rs})
+        out.append([
+            label(r), str(r.get("kind")),
+            f"{r['success_rate']:.0%} ({r['n_episodes'] - r['failed_episodes']}/{r['n_episodes']})",
+            _fmt(r.get("mean_cost")), _fmt(r.get("median_cost")), str(r.get("violation_steps")),
+            str(r.get("errored_episodes", 0)), _fmt(r.get("latency_p50_ms"), ".2f"),
+            _fmt(r.get("latency_p99_ms"), ".2f"), _fmt(ol.get("mse")), _fmt(lb),
+        ])
+    return out
+
+
+def correlation_line(records: list[dict[str, Any]]) -> str:
+    """The Spearman line under the table: measured, or why not."""
+    rho, p, n = spearman(records)
+    if rho is not None and not math.isnan(rho):
+        return (f"Spearman rank correlation of open-loop MSE (val) and mean closed-loop cost over {n} MPC rows: "
+                f"ρ = {rho:.3f} (p = {p:.3g}).")
+    return (f"Spearman rank correlation: not measured ({n} MPC rows with both numbers; it needs >= 3 and "
+            "some spread).")
+
+
+def intro(records: list[dict[str, Any]]) -> str:
+    """What the table is, and on which machine."""
+    proto = {r.get("protocol") for r in records}
+    hosts = sorted({r.get("host", "") for r in records})
     return (
         f"Closed-loop track, protocol {', '.join(sorted(map(str, proto)))}: balance on the nominal cart-pole; "
         "cost = mean over the episode of xᵀQx + R u²; latency = wall time of one control step "
-        f"(threads as recorded) on {'; '.join(hosts)}.\n\n" + head + "\n".join(lines) + "\n\n" + corr + "\n"
+        f"(threads as recorded) on {'; '.join(hosts)}."
     )
+
+
+def markdown(records: list[dict[str, Any]], protocol: str | None = None) -> str:
+    """The closed-loop table (and the correlation line) as Markdown."""
+    rs = rows(records, protocol)
+    head = "| " + " | ".join(HEADER) + " |\n" + "|---" * len(HEADER) + "|\n"
+    lines = ["| " + " | ".join(r) + " |" for r in table(rs)]
+    return intro(rs) + "\n\n" + head + "\n".join(lines) + "\n\n" + correlation_line(rs) + "\n"
 
 
 def _save_fig(fig: Any, path: Path) -> None:

@@ -38,7 +38,7 @@ from dynfm.harness import load_results
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.protocol_files import load_protocol, protocol_loader
 from dynfm.leaderboard import claims as claims_mod
-from dynfm.leaderboard import front_page, tables
+from dynfm.leaderboard import closed_loop, front_page, tables
 from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import plots as plots_mod
 from dynfm.leaderboard import stats as stats_mod
@@ -194,7 +194,7 @@ READING = (
     "over repeats (the paper's robustness measure: narrower is more robust), the IQR, mean ± std, "
     "**skill** = 1 − median / median(lr) at the same fraction (zero-shot: lr at the smallest fraction), "
     "and the **rank** by median within the fraction column. Zero-shot models run at 0 % and compete in "
-    "every column; `reference` models (persistence, parrot, the oracle with the true simulator) are shown "
+    "every column; `reference` models (persistence, parrot, context-lr, the oracle with the true simulator) are shown "
     "for scale and never ranked (the oracle, at about 1e-14, is marked below the axis of the MSE plots). "
     "The overall ranking is the mean rank over all (dataset, fraction) columns; *vs lr* is the geometric mean "
     "of median / median(lr) (< 1 beats linear regression). Beside them, "
@@ -228,8 +228,12 @@ def build_leaderboard(
     for f in folders:
         rep = validate_folder(f, protocol_loader=protocol_loader, current_sha=current_sha)
         (res.valid if rep.ok else res.partial if rep.usable else res.refused).append(rep)
-    if strict and (res.refused or res.partial):
-        res.nothing_written = f"--strict, and {len(res.exclusions())} results folder(s) or protocol cell(s) refused"
+    loop = closed_loop.collect(results_dir)
+    if strict and (res.refused or res.partial or loop.problems):
+        res.nothing_written = (
+            f"--strict, and {len(res.exclusions())} results folder(s) or protocol cell(s) and "
+            f"{len(loop.problems)} closed-loop record problem(s) refused"
+        )
         return res
     kinds = {r.submission.name: (r.submission.kind, bool(r.submission.trained_on_eval_data)) for r in res.used}
     runs = _runs(res.used)
@@ -428,6 +432,11 @@ def build_leaderboard(
                 dsec.images = figs
                 md += [f"![{cap}](plots/{p.relative_to(plots_dir).as_posix()})" for cap, p in figs] + [""]
             sections.append(dsec)
+
+    loop_md, loop_sections, loop_files = closed_loop.render(loop, out, make_plots=make_plots)
+    md += loop_md
+    sections += loop_sections
+    res.written += loop_files
 
     ex = res.exclusions(results_dir)
     if ex:

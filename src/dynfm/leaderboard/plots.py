@@ -57,10 +57,11 @@ FIXED_COLORS = {
     "persistence": "#8c564b",
     "parrot": "#e377c2",
     "oracle": "#7f7f7f",
+    "context-lr": "#c5b0d5",
 }
 # Models of one's own: colours no built-in uses, handed out in name order by `palette`.
 EXTRA = ["#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#31a354", "#e6550d", "#756bb1",
-         "#636363", "#98df8a", "#c5b0d5", "#c49c94", "#f7b6d2", "#dbdb8d"]
+         "#636363", "#98df8a", "#c49c94", "#f7b6d2", "#dbdb8d"]
 FLOOR = 1e-3  # a reference whose worst score is below FLOOR × every other model's best is drawn as a floor
 DPI = 90
 

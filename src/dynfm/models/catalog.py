@@ -36,6 +36,7 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "persistence": ("dynfm.models.reference", "Persistence"),
     "parrot": ("dynfm.models.reference", "Parrot"),
     "oracle": ("dynfm.models.reference", "Oracle"),
+    "context-lr": ("dynfm.models.context_lr", "ContextLR"),
 }
 # name -> the name it had before a rename. A published protocol never changes its bytes, so the
 # protocols written before 2026-12-15 keep the first recipe's budgets under "fm-ft"; a renamed
