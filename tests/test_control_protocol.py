@@ -34,6 +34,12 @@ def test_hash_changes_with_a_setting_but_not_with_comments() -> None:
     raw = _raw()
     raw["mpc"]["samples"] = 65
     assert a.sha256 == b.sha256 != parse_control_protocol(raw, "c.yaml").sha256
+    # naming the default open-loop board explicitly is a new setting; leaving it out keeps the old hash
+    raw = _raw()
+    raw["open_loop"]["leaderboard"] = "quick"
+    assert parse_control_protocol(raw, "d.yaml").sha256 != a.sha256
+    assert a.open_loop_leaderboard == "quick"
+    assert load_control_protocol("control-steps").open_loop_leaderboard == "quick-steps"
 
 
 @pytest.mark.parametrize(
@@ -46,6 +52,7 @@ def test_hash_changes_with_a_setting_but_not_with_comments() -> None:
         (("dataset", "id"), "cartpole-random-pink", "dataset.id"),
         (("training", "fractions"), [0.0], "training.fractions"),
         (("open_loop", "split"), "train", "open_loop.split"),
+        (("open_loop", "leaderboard"), "Quick Steps", "open_loop.leaderboard"),
         (("m",), 40, "m"),
     ],
 )

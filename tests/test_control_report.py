@@ -29,6 +29,17 @@ def test_spearman_is_measured_over_mpc_rows_only() -> None:
     assert spearman(rows[:2])[0] is None
 
 
+def test_how_long_a_failing_controller_holds_on_is_correlated_too() -> None:
+    rows = [rec("a", 0.1, 0.7, 0.0), rec("b", 1.0, 0.6, 0.0), rec("c", 10.0, 0.5, 0.0)]
+    for r, steps in zip(rows, (200, 80, 15), strict=True):
+        r["episodes"] = [{"steps": steps}, {"steps": steps + 2}]
+    # a worse model falls sooner, near the limits, and is charged that state's cost: cost can rank it better
+    assert spearman(rows)[0] == -1.0
+    assert spearman(rows, "steps")[0] == -1.0  # how long it held on ranks it worse
+    md = markdown(rows)
+    assert "median steps kept over 3 MPC rows: ρ = -1.000" in md and "| 201 |" in md
+
+
 def test_markdown_orders_by_success_then_cost_and_states_the_correlation(tmp_path: Path) -> None:
     rows = [rec("b", 2.0, 0.5, 0.0), rec("lqr", None, 0.01, 1.0, "lqr"), rec("a", 1e-13, 0.1, 1.0),
             rec("c", 16.0, 0.9, 0.0)]

@@ -389,6 +389,25 @@ def test_the_headline_moves_to_quick_steps_only_once_fm_ft_has_results_there() -
     assert "3 held-out runs (ip02-fewshot-steps)" in table and "| `fm-ft` | fine-tuned |  | 9 [9, 9] |" in table
 
 
+def test_with_quick_steps_as_headline_the_first_recipes_claims_on_quick_stay_beside() -> None:
+    from dynfm.leaderboard import front_page
+
+    quick = paper_like(claims.FIRST_RECIPE)
+    for e in quick:
+        e.protocol = "quick"
+    steps = paper_like(claims.SECOND_RECIPE)
+    for e in steps:
+        e.protocol = "quick-steps"
+    both = quick + steps
+    block = front_page.render(both, tables.overall(both), [], {})
+    assert block.startswith("**Protocol `quick-steps`**")
+    second = block.index("second recipe (fm-ft, fm-pre) vs lr, fnn — protocol `quick-steps`")
+    first = block.index("first recipe (fm-ft-r1, fm-pre-r1) vs lr, fnn — protocol `quick`")
+    assert second < first
+    only_quick = front_page.render(quick, tables.overall(quick), [], {})
+    assert "protocol `quick-steps`" not in only_quick and only_quick.count("Claims of the paper, ") == 1
+
+
 # ----------------------------------------------------------------------------- fev-style statistics, exclusions
 def test_ranking_has_win_rate_and_skill_with_intervals_in_md_csv_and_html(board) -> None:  # noqa: ANN001
     res, _ = board

@@ -18,7 +18,11 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("closed-loop") / "results"
-    shutil.copytree(REPO / "leaderboard" / "results" / "persistence", out / "persistence")
+    src = REPO / "leaderboard" / "results" / "persistence"
+    (out / "persistence").mkdir(parents=True)
+    shutil.copy2(src / "submission.yaml", out / "persistence" / "submission.yaml")
+    smoke = [ln for ln in (src / "results.jsonl").read_text().splitlines() if json.loads(ln)["protocol"] == "smoke"]
+    (out / "persistence" / "results.jsonl").write_text("\n".join(smoke) + "\n")  # one open-loop protocol: few plots
     proto = load_control_protocol("control-smoke")
     for spec in ("lqr", "persistence"):
         run_control(spec, proto, results_dir=out)
@@ -44,7 +48,7 @@ def test_a_tampered_control_record_is_left_out_and_strict_writes_nothing(results
     rec = json.loads(path.read_text().splitlines()[0])
     rec["protocol_sha256"] = "0" * 64
     path.write_text(json.dumps(rec) + "\n")
-    res = build_leaderboard(bad, tmp_path / "board")
+    res = build_leaderboard(bad, tmp_path / "board", make_plots=False)
     page = (tmp_path / "board" / "README.md").read_text()
     assert "| LQR |" not in page and "Closed-loop records left out" in page and "lqr/control.jsonl" in page
     assert str(tmp_path) not in page  # no absolute path of the machine

@@ -32,7 +32,7 @@ mpc:
 training:
   fractions: [0.02, 0.1, 1.0]
   repeats: 1
-open_loop: {split: val, max_windows: 256}
+open_loop: {split: val, max_windows: 256, leaderboard: quick-steps}   # the committed median beside it: quick-steps
 budgets:                                    # quick-steps' budgets
   fnn: {max_epochs: 30, max_steps: 6000, max_seconds: 600}
   fnn-paper: {max_epochs: 30, max_steps: 6000, max_seconds: 600}

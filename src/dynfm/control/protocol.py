@@ -29,7 +29,9 @@ checked; an error names the file and the field)::
     training:                     # which trained model per fraction: the one `fit` trains on the
       fractions: [0.02, 0.1, 1.0] # manifest's subset (fraction, repeat r) with seed seed + r and the
       repeats: 1                  # budget below; zero-shot models and references run at fraction 0
-    open_loop: {split: val, max_windows: 256}   # the fitted model's open-loop MSE on these windows
+    open_loop: {split: val, max_windows: 256}   # the fitted model's open-loop MSE on these windows;
+                                  # `leaderboard: quick-steps` names the open-loop protocol whose
+                                  # committed median goes beside it (default quick)
     budgets:                      # per model name: constructor options (as in benchmark protocols)
       fnn: {max_seconds: 30}
       "*": {}
@@ -83,6 +85,7 @@ class ControlProtocol:
     open_loop_split: str
     open_loop_windows: int
     budgets: dict[str, dict[str, Any]] = field(hash=False)
+    open_loop_leaderboard: str = "quick"  # the open-loop protocol whose committed median is shown beside
     sha256: str = ""
     path: str = ""
 
@@ -162,8 +165,13 @@ def parse_control_protocol(raw: Any, where: str, dataset_config: dict[str, Any] 
         raise field_error(where, "training.fractions", f"must be a non-empty list of numbers in (0, 1], got {fr!r}")
     repeats = _int(tr, "repeats", where + " training", 1, 1)
     ol = raw.get("open_loop", {}) or {}
-    if not isinstance(ol, dict) or sorted(set(ol) - {"split", "max_windows"}):
-        raise field_error(where, "open_loop", f"must be a mapping {{split: val, max_windows: N}}, got {ol!r}")
+    if not isinstance(ol, dict) or sorted(set(ol) - {"split", "max_windows", "leaderboard"}):
+        raise field_error(
+            where, "open_loop", f"must be a mapping {{split: val, max_windows: N, leaderboard: NAME}}, got {ol!r}"
+        )
+    ol_board = ol.get("leaderboard", "quick")
+    if not isinstance(ol_board, str) or not NAME_RE.match(ol_board):
+        raise field_error(where, "open_loop.leaderboard", f"must be an open-loop protocol name, got {ol_board!r}")
     ol_split = ol.get("split", "val")
     if ol_split not in ("val", "test"):
         raise field_error(where, "open_loop.split", f"must be val or test, got {ol_split!r}")
@@ -186,7 +194,10 @@ def parse_control_protocol(raw: Any, where: str, dataset_config: dict[str, Any] 
         "threads": threads,
         "mpc": dataclasses.asdict(mpc),
         "training": {"fractions": list(fractions), "repeats": repeats},
-        "open_loop": {"split": ol_split, "max_windows": ol_n},
+        # `leaderboard` enters the hash only where it is given, so the protocols written before it keep theirs
+        "open_loop": {
+            "split": ol_split, "max_windows": ol_n, **({"leaderboard": ol_board} if "leaderboard" in ol else {})
+        },
         "budgets": budgets,
     }
     digest = hashlib.sha256(json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
@@ -206,6 +217,7 @@ def parse_control_protocol(raw: Any, where: str, dataset_config: dict[str, Any] 
         repeats=repeats,
         open_loop_split=ol_split,
         open_loop_windows=ol_n,
+        open_loop_leaderboard=ol_board,
         budgets={k: dict(v) for k, v in budgets.items()},
         sha256=digest,
         path=where,

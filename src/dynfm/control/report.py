@@ -42,9 +42,10 @@ def rows(records: list[dict[str, Any]], protocol: str | None = None) -> list[dic
     return sorted(out, key=lambda r: (-(r.get("success_rate") or 0.0), r.get("mean_cost") or math.inf, label(r)))
 
 
-def spearman(records: list[dict[str, Any]]) -> tuple[float | None, float | None, int]:
-    """``(ρ, p, n)`` between open-loop MSE and mean closed-loop cost over the MPC rows that have both."""
-    pts = cost_mse_points(records)
+def spearman(records: list[dict[str, Any]], of: str = "cost") -> tuple[float | None, float | None, int]:
+    """``(ρ, p, n)`` between open-loop MSE and, over the MPC rows that have both, the mean closed-loop
+    cost (``of="cost"``) or the median steps an episode kept within the limits (``of="steps"``)."""
+    pts = cost_mse_points(records) if of == "cost" else steps_mse_points(records)
     if len(pts) < 3:
         return None, None, len(pts)
     from scipy.stats import spearmanr  # local: scipy.stats is heavy and only the report's ρ needs it
@@ -53,18 +54,30 @@ def spearman(records: list[dict[str, Any]]) -> tuple[float | None, float | None,
     return float(res.statistic), float(res.pvalue), len(pts)
 
 
+def _open_loop_mse(r: dict[str, Any]) -> float | None:
+    ol = r.get("open_loop") or {}
+    ok = r.get("status") == "ok" and r.get("controller") == "mpc" and isinstance(ol.get("mse"), (int, float))
+    return float(ol["mse"]) if ok else None
+
+
 def cost_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, float]]:
+    return [(label(r), mse, float(r["mean_cost"])) for r in records
+            if (mse := _open_loop_mse(r)) is not None and isinstance(r.get("mean_cost"), (int, float))]
+
+
+def steps_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, float]]:
+    """(label, open-loop MSE, median steps kept): when every learned controller fails, how long it holds
+    on separates them where the cost of a fall does not."""
     out = []
     for r in records:
-        ol = r.get("open_loop") or {}
-        if r.get("status") == "ok" and r.get("controller") == "mpc" and isinstance(ol.get("mse"), (int, float)) \
-                and isinstance(r.get("mean_cost"), (int, float)):
-            out.append((label(r), float(ol["mse"]), float(r["mean_cost"])))
+        steps = [e["steps"] for e in r.get("episodes") or [] if isinstance(e.get("steps"), int)]
+        if (mse := _open_loop_mse(r)) is not None and steps:
+            out.append((label(r), mse, float(np.median(steps))))
     return out
 
 
 HEADER = [
-    "controller", "kind", "success", "mean cost", "median cost", "violation steps", "errored",
+    "controller", "kind", "success", "steps kept (median)", "mean cost", "median cost", "violation steps", "errored",
     "step p50 ms", "step p99 ms", "open-loop MSE (val)", "open-loop MSE (leaderboard)",
 ]
 
@@ -74,13 +87,14 @@ def table(records: list[dict[str, Any]], protocol: str | None = None) -> list[li
     out = []
     for r in rows(records, protocol):
         if r.get("status") != "ok":
-            out.append([label(r), str(r.get("kind")), f"failed: {str(r.get('error'))[:80]}", *[""] * 8])
+            out.append([label(r), str(r.get("kind")), f"failed: {str(r.get('error'))[:80]}", *[""] * 9])
             continue
         ol = r.get("open_loop") or {}
         lb = (ol.get("leaderboard") or {}).get("median_mse")
         out.append([
             label(r), str(r.get("kind")),
             f"{r['success_rate']:.0%} ({r['n_episodes'] - r['failed_episodes']}/{r['n_episodes']})",
+            _steps_kept(r),
             _fmt(r.get("mean_cost")), _fmt(r.get("median_cost")), str(r.get("violation_steps")),
             str(r.get("errored_episodes", 0)), _fmt(r.get("latency_p50_ms"), ".2f"),
             _fmt(r.get("latency_p99_ms"), ".2f"), _fmt(ol.get("mse")), _fmt(lb),
@@ -88,14 +102,24 @@ def table(records: list[dict[str, Any]], protocol: str | None = None) -> list[li
     return out
 
 
+def _steps_kept(rec: dict[str, Any]) -> str:
+    """Median steps an episode lasted: how long a controller that fails holds on."""
+    steps = [e["steps"] for e in rec.get("episodes") or [] if isinstance(e.get("steps"), int)]
+    return str(int(np.median(steps))) if steps else ""
+
+
 def correlation_line(records: list[dict[str, Any]]) -> str:
-    """The Spearman line under the table: measured, or why not."""
-    rho, p, n = spearman(records)
-    if rho is not None and not math.isnan(rho):
-        return (f"Spearman rank correlation of open-loop MSE (val) and mean closed-loop cost over {n} MPC rows: "
-                f"ρ = {rho:.3f} (p = {p:.3g}).")
-    return (f"Spearman rank correlation: not measured ({n} MPC rows with both numbers; it needs >= 3 and "
-            "some spread).")
+    """The Spearman lines under the table: measured, or why not."""
+    out = []
+    for of, what in (("cost", "mean closed-loop cost"), ("steps", "median steps kept")):
+        rho, p, n = spearman(records, of)
+        if rho is not None and not math.isnan(rho):
+            out.append(f"Spearman rank correlation of open-loop MSE (val) and {what} over {n} MPC rows: "
+                       f"ρ = {rho:.3f} (p = {p:.3g}).")
+        else:
+            out.append(f"Spearman rank correlation of open-loop MSE (val) and {what}: not measured ({n} MPC rows "
+                       "with both numbers; it needs >= 3 and some spread).")
+    return " ".join(out)
 
 
 def intro(records: list[dict[str, Any]]) -> str:

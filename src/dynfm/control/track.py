@@ -128,8 +128,10 @@ def open_loop_mse(
     }
 
 
-def leaderboard_mse(results_dir: Path, model: str, dataset: str, preset: str | None, fraction: float) -> Any:
-    """Median committed open-loop MSE of ``model`` on ``dataset`` at ``fraction`` (protocol quick), or None."""
+def leaderboard_mse(
+    results_dir: Path, model: str, dataset: str, preset: str | None, fraction: float, protocol: str = "quick"
+) -> Any:
+    """Median committed open-loop MSE of ``model`` on ``dataset`` at ``fraction`` under ``protocol``, or None."""
     path = results_dir / model / "results.jsonl"
     if preset or not path.exists():
         return None
@@ -139,13 +141,13 @@ def leaderboard_mse(results_dir: Path, model: str, dataset: str, preset: str | N
             r = json.loads(line)
         except json.JSONDecodeError:
             continue
-        if (r.get("protocol") == "quick" and r.get("dataset") == dataset and not r.get("preset")
+        if (r.get("protocol") == protocol and r.get("dataset") == dataset and not r.get("preset")
                 and r.get("status") == "ok" and abs(float(r.get("fraction", -1)) - fraction) < 1e-9
                 and isinstance(r.get("mse"), (int, float))):
             vals.append(float(r["mse"]))
     if not vals:
         return None
-    return {"protocol": "quick", "median_mse": float(np.median(vals)), "n_runs": len(vals)}
+    return {"protocol": protocol, "median_mse": float(np.median(vals)), "n_runs": len(vals)}
 
 
 def _set_threads(n: int) -> None:
@@ -243,6 +245,9 @@ def run_control(
                 np.random.seed(seed % 2**32)
                 built.predictor.fit(train, val, seed=seed)
             rec["fit_seconds"] = round(time.perf_counter() - t0, 4)
+            info = getattr(built.predictor, "fit_info", None)
+            if callable(info) and not built.zero_shot:
+                rec["fit"] = info()  # what the fit ran: steps planned and run, peak lr, what stopped it
             n_params = getattr(built.predictor, "n_params", None)
             rec["n_params"] = int(n_params) if isinstance(n_params, (int, np.integer)) else None
             ck = getattr(built.predictor, "checkpoint_sha256", None)
@@ -251,7 +256,9 @@ def run_control(
             _set_threads(protocol.threads)
             if built.predictor is not None:
                 ol = open_loop_mse(built.predictor, protocol, eval_split, oracle=built.model_name == "oracle")
-                ol["leaderboard"] = leaderboard_mse(results_dir, built.model_name, protocol.dataset, protocol.preset, f)
+                ol["leaderboard"] = leaderboard_mse(
+                    results_dir, built.model_name, protocol.dataset, protocol.preset, f, protocol.open_loop_leaderboard
+                )
                 rec["open_loop"] = ol
         except Exception as exc:  # noqa: BLE001 - the cell fails, the track goes on
             rec.update(status="failed", error=f"fit: {type(exc).__name__}: {exc}"[:2000])

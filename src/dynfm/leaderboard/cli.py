@@ -224,11 +224,16 @@ def build_leaderboard(
     out = Path(out_dir) if out_dir is not None else default_out(results_dir)
     link_base = Path(links_as) if links_as is not None else out
     res = BuildResult(out=out)
-    folders = find_submissions(results_dir) if Path(results_dir).exists() else []
+    loop = closed_loop.collect(results_dir)
+    try:
+        folders = find_submissions(results_dir) if Path(results_dir).exists() else []
+    except FileNotFoundError:
+        if not (loop.records or loop.problems):
+            raise
+        folders = []  # closed-loop records only: the board shows them alone
     for f in folders:
         rep = validate_folder(f, protocol_loader=protocol_loader, current_sha=current_sha)
         (res.valid if rep.ok else res.partial if rep.usable else res.refused).append(rep)
-    loop = closed_loop.collect(results_dir)
     if strict and (res.refused or res.partial or loop.problems):
         res.nothing_written = (
             f"--strict, and {len(res.exclusions())} results folder(s) or protocol cell(s) and "

@@ -33,8 +33,11 @@ HEADLINE_NEEDS = {"quick-steps": claims_mod.SECOND_RECIPE.ft}
 PAPER_DATASETS = ("cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw", "cartpole-hw")
 HELD_OUT = "cartpole-ip02-hw"
 FEWSHOT_PROTOCOL = "ip02-fewshot"
+# the protocols whose claims tables follow the headline's: the first recipe's quick beside quick-steps
+EARLIER_CLAIMS = {"quick-steps": ("quick",)}
 FEWSHOT_OF = {"quick-steps": "ip02-fewshot-steps"}  # the few-shot protocol beside a headline (else FEWSHOT_PROTOCOL)
 BUDGET_PROTOCOL = "ft-budget"
+BUDGET_BASE = "quick"  # ft-budget is the first recipe's study of quick's caps: its rows are compared with quick's
 NO_TRAINING = ("zero-shot", "training-free", "reference")  # kinds that never fit: no budget to name
 
 
@@ -197,10 +200,12 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
         "",
         *claims_tables(entries, proto),
     ]
+    for other in EARLIER_CLAIMS.get(proto, ()):  # the first recipe's verdicts stay beside the second's
+        lines += claims_tables(entries, other)
     ho = held_out_table(entries, proto)
     if ho:
         lines += ["The held-out IP02 rig (nobody trains on it; few-shot models see one of its four runs):", "", ho, ""]
-    bt = budget_table(entries, protocols, BUDGET_PROTOCOL, proto)
+    bt = budget_table(entries, protocols, BUDGET_PROTOCOL, BUDGET_BASE)
     if bt:
         study = protocols.get(BUDGET_PROTOCOL)
         lines += [
