@@ -51,6 +51,9 @@ PUBLISH_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper
 STEP_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech
 R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech
 BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
+# CONTROL_MODELS: the closed-loop track (benchmark/control/control-steps.yaml, docs/control.md); step
+# budgets, one controller at a time (its latency is per thread). The fm rows cost about 20 min each.
+CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre-mech
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick-steps ip02-fewshot-steps; do for m in $(STEP_MODELS); do \
@@ -61,6 +64,9 @@ publish: $(STAMP)
 	done; done
 	for m in $(BUDGET_MODELS); do \
 	  $(VENV)/bin/dynfm bench run --model $$m --protocol ft-budget --workers $(PUBLISH_WORKERS) --no-progress || exit 1; \
+	done
+	for m in $(CONTROL_MODELS); do \
+	  $(VENV)/bin/dynfm control run --model $$m --protocol control-steps --quiet || exit 1; \
 	done
 	$(VENV)/bin/dynfm leaderboard build --readme README.md --strict
 
