@@ -53,7 +53,7 @@ R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r
 BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
 # CONTROL_MODELS: the closed-loop track (benchmark/control/control-steps.yaml, docs/control.md); step
 # budgets, one controller at a time (its latency is per thread). The fm rows cost about 20 min each.
-CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre-mech
+CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre fm-pre-mech fm-ft
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick-steps ip02-fewshot-steps; do for m in $(STEP_MODELS); do \
