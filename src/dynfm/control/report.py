@@ -54,6 +54,11 @@ def spearman(records: list[dict[str, Any]], of: str = "cost") -> tuple[float | N
     return float(res.statistic), float(res.pvalue), len(pts)
 
 
+def _episode_steps(rec: dict[str, Any]) -> list[int]:
+    """How many steps each episode of a record lasted."""
+    return [e["steps"] for e in rec.get("episodes") or [] if isinstance(e.get("steps"), int)]
+
+
 def _open_loop_mse(r: dict[str, Any]) -> float | None:
     ol = r.get("open_loop") or {}
     ok = r.get("status") == "ok" and r.get("controller") == "mpc" and isinstance(ol.get("mse"), (int, float))
@@ -70,7 +75,7 @@ def steps_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, fl
     on separates them where the cost of a fall does not."""
     out = []
     for r in records:
-        steps = [e["steps"] for e in r.get("episodes") or [] if isinstance(e.get("steps"), int)]
+        steps = _episode_steps(r)
         if (mse := _open_loop_mse(r)) is not None and steps:
             out.append((label(r), mse, float(np.median(steps))))
     return out
@@ -104,7 +109,7 @@ def table(records: list[dict[str, Any]], protocol: str | None = None) -> list[li
 
 def _steps_kept(rec: dict[str, Any]) -> str:
     """Median steps an episode lasted: how long a controller that fails holds on."""
-    steps = [e["steps"] for e in rec.get("episodes") or [] if isinstance(e.get("steps"), int)]
+    steps = _episode_steps(rec)
     return str(int(np.median(steps))) if steps else ""
 
 

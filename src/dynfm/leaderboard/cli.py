@@ -225,6 +225,7 @@ def build_leaderboard(
     link_base = Path(links_as) if links_as is not None else out
     res = BuildResult(out=out)
     loop = closed_loop.collect(results_dir)
+    loop.problems = [portable(p, results_dir) for p in loop.problems]  # a published board names no machine path
     try:
         folders = find_submissions(results_dir) if Path(results_dir).exists() else []
     except FileNotFoundError:

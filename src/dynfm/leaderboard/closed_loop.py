@@ -37,9 +37,7 @@ def collect(results_dir: str | Path) -> ClosedLoop:
     """Every control record under ``results_dir``, validated (nothing there: an empty `ClosedLoop`)."""
     if not Path(results_dir).exists():
         return ClosedLoop()
-    good, problems = validate_control_folder(results_dir)
-    root = str(Path(results_dir).resolve())
-    return ClosedLoop(good, [p.replace(root + "/", "").replace(str(results_dir) + "/", "") for p in problems])
+    return ClosedLoop(*validate_control_folder(results_dir))
 
 
 def render(
