@@ -53,7 +53,11 @@ R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r
 BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
 # CONTROL_MODELS: the closed-loop track (benchmark/control/control-steps.yaml, docs/control.md); step
 # budgets, one controller at a time (its latency is per thread). The fm rows cost about 20 min each.
-CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre fm-pre-mech fm-ft
+CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre fm-pre-mech fm-ft fm-ft-mech
+# The first recipe's models in closed loop on `control` (quick's budgets, as on their open-loop board), and
+# the swing-up task (benchmark/control/control-swingup.yaml; 400 steps an episode, so no fm rows yet).
+CONTROL_R1_MODELS ?= lqr oracle persistence context-lr lr fnn st-r1 fm-pre-r1 fm-pre-control fm-ft-r1 fm-ft-control
+SWINGUP_MODELS ?= lqr oracle persistence lr lr-paper context-lr fnn fnn-paper st
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick-steps ip02-fewshot-steps; do for m in $(STEP_MODELS); do \
@@ -67,6 +71,12 @@ publish: $(STAMP)
 	done
 	for m in $(CONTROL_MODELS); do \
 	  $(VENV)/bin/dynfm control run --model $$m --protocol control-steps --quiet || exit 1; \
+	done
+	for m in $(CONTROL_R1_MODELS); do \
+	  $(VENV)/bin/dynfm control run --model $$m --protocol control --quiet || exit 1; \
+	done
+	for m in $(SWINGUP_MODELS); do \
+	  $(VENV)/bin/dynfm control run --model $$m --protocol control-swingup --quiet || exit 1; \
 	done
 	$(VENV)/bin/dynfm leaderboard build --readme README.md --strict
 

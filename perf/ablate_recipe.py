@@ -51,6 +51,7 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
     mse = {"huber_delta": None, "loss_units": "data", "val_metric": "mse"}
     ctx = {"ctx_min": 32, "ctx_max": 32, "seq_len": 64}
     arch_all = {"residual": True, "level_scale": True}
+    r2_3e3 = {**base, **sched, **mse, **ctx, "lr": 3e-3}
     out = {
         "r1": (base, {}, False),
         "schedule": ({**base, **sched}, {}, False),
@@ -72,6 +73,18 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         "r2-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {**arch_all, "context_fit": True}, True),
         "r2-fm-fit-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {"context_fit": True}, True),
         "r2-fm-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {"context_fit": True}, True),
+        # the weights' moving average (`ema_decay`; ramped in as min(decay, (1 + t) / (10 + t))): the
+        # step-0 error grows with the peak learning rate (the fm grid); does averaging take it back?
+        "r2-fit-lr3e-3-ema": ({**r2_3e3, "ema_decay": 0.99}, {**arch_all, "context_fit": True}, True),
+        "r2-fm-fit-lr3e-3-ema": ({**r2_3e3, "ema_decay": 0.99}, {"context_fit": True}, True),
+        "r2-fm-fit-lr3e-3-ema95": ({**r2_3e3, "ema_decay": 0.95}, {"context_fit": True}, True),
+        # the step-0 gap on random-pink: no masking of context states; the loss on the horizon only
+        "r2-fit-lr3e-3-nomask": ({**r2_3e3, "mask_rate": 0.0}, {**arch_all, "context_fit": True}, True),
+        "r2-fit-lr3e-3-horizon": ({**r2_3e3, "loss_positions": "horizon"}, {**arch_all, "context_fit": True}, True),
+        "r2-fm-fit-lr3e-3-nomask": ({**r2_3e3, "mask_rate": 0.0}, {"context_fit": True}, True),
+        # the fit's one-step prediction as the next-state base where a state is observed (`fit_gate`)
+        "r2-fitgate-lr3e-3": (r2_3e3, {**arch_all, "context_fit": True, "fit_gate": True}, True),
+        "r2-fm-fitgate-lr3e-3": (r2_3e3, {"context_fit": True, "fit_gate": True}, True),
     }
     return out
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -40,6 +41,16 @@ def test_hash_changes_with_a_setting_but_not_with_comments() -> None:
     assert parse_control_protocol(raw, "d.yaml").sha256 != a.sha256
     assert a.open_loop_leaderboard == "quick"
     assert load_control_protocol("control-steps").open_loop_leaderboard == "quick-steps"
+
+
+def test_swingup_protocol_scores_the_pole_only_at_the_end() -> None:
+    p = load_control_protocol("control-swingup")
+    assert (p.task.name, p.task.terminate_on_failure, p.task.settle_s, p.task.steps) == ("swingup", False, 2.0, 400)
+    x0 = p.task.initial_states(p.seed, p.episodes)
+    assert np.all(np.abs(x0[:, 2] - np.pi) <= 0.1)  # hanging
+    hanging = np.array([0.0, 0.0, np.pi, 0.0])
+    assert p.task.violation(hanging, 0) is None and p.task.violation(hanging, p.task.steps - 1) is not None
+    assert p.task.violation(np.array([0.0, 0.0, 2 * np.pi + 0.05, 0.0]), p.task.steps - 1) is None  # wrapped
 
 
 @pytest.mark.parametrize(

@@ -50,3 +50,16 @@ def test_markdown_orders_by_success_then_cost_and_states_the_correlation(tmp_pat
     out = build_report(rows, tmp_path)
     assert {Path(f).name for f in out["files"]} == {"control.md", "cost_vs_mse.png", "trajectories.png"}
     assert (tmp_path / "cost_vs_mse.png").stat().st_size > 1000
+
+
+def test_a_swingup_report_names_its_task_and_leaves_an_undefined_rho_unmeasured(tmp_path: Path) -> None:
+    rows = [rec("a", 0.1, 40.0, 0.0), rec("b", 1.0, 90.0, 0.0), rec("c", 10.0, 130.0, 0.0)]
+    for r in rows:
+        r["task"] = "swingup"
+        r["episodes"] = [{"steps": 400}, {"steps": 400}]  # no early termination: every episode runs out
+    md = markdown(rows)
+    assert "swing-up from hanging on the nominal cart-pole" in md and "balance" not in md
+    assert spearman(rows)[0] == 1.0
+    assert spearman(rows, "steps")[0] is None  # constant: no ρ, and no warning turned into a number
+    assert "median steps kept: not measured" in md
+    assert build_report(rows, tmp_path)["files"]

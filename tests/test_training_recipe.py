@@ -161,6 +161,39 @@ def test_context_fit_is_causal_reads_the_inputs_and_grows_from_the_second_recipe
     assert torch.allclose(forecast(grown, xc, uc, uf), forecast(old, xc, uc, uf), atol=1e-5)
 
 
+def test_fit_gate_makes_the_fit_the_next_state_base_where_a_state_is_observed() -> None:
+    """With a zero head, a new network with `fit_gate` predicts the next state by the in-context fit
+    at observed positions and stays put elsewhere; the second patch element and the horizon keep
+    the last observed state; grown onto weights without it, nothing changes."""
+    torch.manual_seed(0)
+    fit_cfg = TransformerConfig(**{**TINY_R2.to_dict(), "context_fit": True})
+    gate_cfg = TransformerConfig(**{**fit_cfg.to_dict(), "fit_gate": True})
+    d = damped_oscillators(4, 48, d_x=2, driven=True, seed=5)
+    x, u = torch.from_numpy(d.x).float(), torch.from_numpy(d.u).float()
+    mask = torch.zeros(4, 48, dtype=torch.bool)
+    mask[:, 10] = True
+    win = build_features(x, u, 24, gate_cfg, state_mask=mask)
+    model = DynTransformer(gate_cfg).eval()
+    with torch.no_grad():
+        for p in model.head.parameters():
+            p.zero_()
+        out = model(win.feats)
+    fit = win.feats[..., -gate_cfg.max_dx :]
+    seen = [t for t in range(24) if t != 10]
+    assert torch.allclose(out[:, seen, 0], fit[:, seen], atol=1e-5)
+    assert torch.allclose(out[:, 10, 0], win.feats[:, 9, : gate_cfg.max_dx], atol=1e-6)  # masked: stay put
+    assert torch.allclose(out[:, 30, 0], win.feats[:, 23, : gate_cfg.max_dx], atol=1e-6)  # horizon
+    assert torch.allclose(out[:, 5, 1], win.feats[:, 5, : gate_cfg.max_dx], atol=1e-6)  # two steps ahead
+    old = DynTransformer(fit_cfg).eval()
+    grown = DynTransformer(gate_cfg).eval()
+    grown.load_grown(old.state_dict(), fit_cfg)
+    assert torch.count_nonzero(grown.fit_gate) == 0
+    xc, uc, uf = _windows()
+    assert torch.allclose(forecast(grown, xc, uc, uf), forecast(old, xc, uc, uf), atol=1e-5)
+    with pytest.raises(ValueError, match="fit_gate needs residual and context_fit"):
+        TransformerConfig(**{**TINY.to_dict(), "fit_gate": True})
+
+
 # ----------------------------------------------------------------------------- the loop
 
 

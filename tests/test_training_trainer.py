@@ -85,6 +85,44 @@ def test_resume_after_kill_continues_from_the_same_step_exactly(tmp_path: Path, 
     ckpt.load_model_state(tmp_path / "b", _model(), expected_config=TINY.to_dict())
 
 
+def test_ema_weights_are_the_moving_average_and_resume_exactly(tmp_path: Path, data) -> None:
+    tr, va = data
+    cfg = _cfg(restore_best=False, ema_decay=0.5)
+    # the average by hand: the same run without it, weights read after every step
+    plain, seen = _model(), []
+    train(plain, tr, va, _cfg(restore_best=False), log=None, on_step=lambda s: seen.append(
+        {k: v.detach().clone() for k, v in plain.state_dict().items()}))
+    avg = {k: v.detach().clone() for k, v in _model().state_dict().items()}
+    for t, w in enumerate(seen, start=1):
+        d = min(0.5, (1 + t) / (10 + t))
+        for k in avg:
+            avg[k] = d * avg[k] + (1 - d) * w[k]
+    straight = _model()
+    res = train(straight, tr, va, cfg, out_dir=tmp_path / "a", log=None)
+    assert res.steps == 6
+    for k, v in straight.state_dict().items():
+        assert torch.allclose(v, avg[k], atol=1e-6), k
+    assert not all(torch.equal(v, seen[-1][k]) for k, v in straight.state_dict().items())
+    assert (tmp_path / "a" / "checkpoints" / "step-0000006" / train_ckpt.EMA_DIR / "model.safetensors").is_file()
+
+    def kill_at_3(step: int) -> None:
+        if step == 3:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train(_model(), tr, va, cfg, out_dir=tmp_path / "b", log=None, on_step=kill_at_3)
+    resumed = _model(seed=99)
+    train(resumed, tr, va, cfg, out_dir=tmp_path / "b", log=None)
+    for (k, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+
+
+def test_ema_decay_out_of_range_names_the_field() -> None:
+    for bad in (0.0, 1.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match="ema_decay"):
+            _cfg(ema_decay=bad)
+
+
 def test_resume_refuses_a_different_config(tmp_path: Path, data) -> None:
     tr, va = data
     train(_model(), tr, va, _cfg(steps=2), out_dir=tmp_path, log=None)

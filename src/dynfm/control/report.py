@@ -46,7 +46,7 @@ def spearman(records: list[dict[str, Any]], of: str = "cost") -> tuple[float | N
     """``(ρ, p, n)`` between open-loop MSE and, over the MPC rows that have both, the mean closed-loop
     cost (``of="cost"``) or the median steps an episode kept within the limits (``of="steps"``)."""
     pts = cost_mse_points(records) if of == "cost" else steps_mse_points(records)
-    if len(pts) < 3:
+    if len(pts) < 3 or len({p[1] for p in pts}) < 2 or len({p[2] for p in pts}) < 2:  # no spread: ρ undefined
         return None, None, len(pts)
     from scipy.stats import spearmanr  # local: scipy.stats is heavy and only the report's ρ needs it
 
@@ -127,12 +127,22 @@ def correlation_line(records: list[dict[str, Any]]) -> str:
     return " ".join(out)
 
 
+TASK_WORDS = {"balance": "balance", "swingup": "swing-up from hanging"}
+
+
+def task_words(records: list[dict[str, Any]]) -> str:
+    """The task(s) of these records in words ("balance", "swing-up from hanging")."""
+    names = sorted({str(r.get("task", "balance")) for r in records}) or ["balance"]
+    return " / ".join(TASK_WORDS.get(n, n) for n in names)
+
+
 def intro(records: list[dict[str, Any]]) -> str:
     """What the table is, and on which machine."""
     proto = {r.get("protocol") for r in records}
     hosts = sorted({r.get("host", "") for r in records})
     return (
-        f"Closed-loop track, protocol {', '.join(sorted(map(str, proto)))}: balance on the nominal cart-pole; "
+        f"Closed-loop track, protocol {', '.join(sorted(map(str, proto)))}: {task_words(records)} on the nominal "
+        "cart-pole; "
         "cost = mean over the episode of xᵀQx + R u²; latency = wall time of one control step "
         f"(threads as recorded) on {'; '.join(hosts)}."
     )
@@ -170,7 +180,7 @@ def plot_cost_vs_mse(records: list[dict[str, Any]], path: Path) -> bool:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("open-loop MSE (validation windows, the same fit)")
-    ax.set_ylabel("mean closed-loop cost (balance)")
+    ax.set_ylabel(f"mean closed-loop cost ({task_words(records)})")
     ax.set_title("cost vs MSE" + (f": Spearman ρ = {rho:.2f} over {n}" if rho is not None and not math.isnan(rho)
                                   else f" ({n} points: ρ not measured)"))
     ax.grid(True, which="both", alpha=0.3)
@@ -197,6 +207,7 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    far = 0.0
     for key in sorted(chosen):
         r = chosen[key]
         ex = r["example"]
@@ -204,17 +215,25 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
         u = np.asarray(ex["u"], dtype=float)
         t = np.arange(len(x)) * float(ex["dt"])
         lab = label(r)
-        axes[0].plot(t, np.degrees(x[:, 2]), label=lab)
+        swing = r.get("task") == "swingup"  # |θ| from upright, wrapped: hanging reads 180°
+        theta = np.abs((x[:, 2] + np.pi) % (2 * np.pi) - np.pi) if swing else x[:, 2]
+        axes[0].plot(t, np.degrees(theta), label=lab)
+        far = max(far, float(np.abs(x[:, 0]).max()))
         axes[1].plot(t, x[:, 0], label=lab)
         axes[2].step(t[:-1], u, where="post", label=lab)
     axes[0].axhline(12, color="k", lw=0.5, ls="--")
     axes[0].axhline(-12, color="k", lw=0.5, ls="--")
-    axes[0].set_ylabel("pole angle (deg)")
-    axes[1].set_ylabel("cart position (m)")
+    for lim in (2.4, -2.4):
+        axes[1].axhline(lim, color="k", lw=0.5, ls="--")
+    axes[0].set_ylabel("pole angle (deg)" if all(r.get("task") != "swingup" for r in chosen.values())
+                       else "|angle| from upright (deg)")
+    axes[1].set_ylabel("cart position (m)" if far <= 6 else "cart (m, cut at ±6)")
+    if far > 6:  # a cart that runs away would flatten every other line
+        axes[1].set_ylim(-6, 6)
     axes[2].set_ylabel("force (N)")
     axes[2].set_xlabel("time (s)")
     axes[0].legend(fontsize=7, ncol=2)
-    axes[0].set_title("balance, episode 0 of each controller")
+    axes[0].set_title(f"{task_words(list(chosen.values()))}, episode 0 of each controller")
     _save_fig(fig, path)
     plt.close(fig)
     return True

@@ -56,6 +56,12 @@ class TransformerConfig:
     # ridge least squares predicts (x[t+1] - x[t] on x[t], u[t], 1), rolled out over the horizon
     # with the horizon's inputs: the input's gain, estimated in context, as a first-order feature.
     context_fit: bool = False
+    # With `residual` and `context_fit`: at an observed position the next-state base moves from the
+    # observed state towards the in-context fit's one-step prediction by a learned per-dimension
+    # gate: 1 in a new network, 0 when grown onto trained weights (which then compute what they
+    # did). The fit's one-step error is a fraction of persistence's on most rigs; a deep stack
+    # trained for a few hundred steps does not get that precise by itself (docs/recipe.md).
+    fit_gate: bool = False
 
     def __post_init__(self) -> None:
         for f in ("max_dx", "max_du", "d_model", "n_layers", "n_heads", "d_ff", "patch"):
@@ -66,9 +72,11 @@ class TransformerConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if not self.norm_eps > 0:
             raise ValueError(f"TransformerConfig.norm_eps must be > 0, got {self.norm_eps}")
-        for f in ("residual", "level_scale", "context_fit"):
+        for f in ("residual", "level_scale", "context_fit", "fit_gate"):
             if not isinstance(getattr(self, f), bool):
                 raise ValueError(f"TransformerConfig.{f} must be true or false, got {getattr(self, f)!r}")
+        if self.fit_gate and not (self.residual and self.context_fit):
+            raise ValueError("TransformerConfig.fit_gate needs residual and context_fit")
 
     @property
     def d_base(self) -> int:
@@ -109,7 +117,7 @@ class TransformerConfig:
 
 # Options added after the first checkpoints were released: absent from an old config.json, they
 # take their defaults (the first recipe).
-OPTIONAL_KEYS = frozenset({"residual", "level_scale", "context_fit"})
+OPTIONAL_KEYS = frozenset({"residual", "level_scale", "context_fit", "fit_gate"})
 
 PRESETS: dict[str, TransformerConfig] = {
     # The paper's model: 20 layers, about 3.4 M parameters.
@@ -211,6 +219,9 @@ class DynTransformer(nn.Module):
         self.head = ResidualBlock(cfg.d_model, cfg.d_model, cfg.patch * cfg.max_dx)
         # Not a parameter and not saved: recomputed identically from the config.
         self.register_buffer("pos", sinusoidal_positions(256, cfg.d_model), persistent=False)
+        if cfg.fit_gate:
+            # a new network starts from the fit's prediction; grown weights start at 0 (`load_grown`)
+            self.fit_gate = nn.Parameter(torch.ones(cfg.max_dx))
         self.apply(self._init)
         # GPT-2's depth-scaled init of the residual projections keeps deep stacks stable at start.
         for name, p in self.named_parameters():
@@ -232,8 +243,8 @@ class DynTransformer(nn.Module):
 
         Every tensor is copied as it is, except the embedding's input columns that ``level_scale``
         and ``context_fit`` add, which start at zero: at step 0 the network computes what ``cfg``'s
-        did, plus the residual head's "stay put" if that is new. Any other difference is an error
-        naming it.
+        did, plus the residual head's "stay put" if that is new; ``fit_gate`` starts at zero too.
+        Any other difference is an error naming it.
         """
         mine, theirs = self.cfg.to_dict(), cfg.to_dict()
         diffs = [k for k in mine if k not in OPTIONAL_KEYS and mine[k] != theirs[k]]
@@ -241,11 +252,15 @@ class DynTransformer(nn.Module):
             changes = ", ".join(f"{k} ({theirs[k]} -> {mine[k]})" for k in diffs)
             raise ValueError(f"cannot grow: the configs differ in {changes}")
         own = self.state_dict()
-        missing = sorted(set(own) - set(state))
+        new = {"fit_gate"} if self.cfg.fit_gate and not cfg.fit_gate else set()
+        missing = sorted(set(own) - set(state) - new)
         if missing:
             raise ValueError(f"cannot grow: the weights lack {missing[:5]}")
         with torch.no_grad():
             for k, v in own.items():
+                if k in new:
+                    v.zero_()
+                    continue
                 src = state[k].to(v.dtype)
                 if src.shape == v.shape:
                     v.copy_(src)
@@ -268,6 +283,12 @@ class DynTransformer(nn.Module):
         out = self.head(self.ln_f(h)).view(b, t, self.cfg.patch, self.cfg.max_dx)
         if self.cfg.residual:
             out = out + last_observed(feats, self.cfg.max_dx)[:, :, None, :]
+        if self.cfg.fit_gate:  # the next state only (patch element 0), where a state is observed
+            mdx = self.cfg.max_dx
+            seen = feats[..., mdx : mdx + 1] > 0.5
+            toward_fit = self.fit_gate * (feats[..., -mdx:] - feats[..., :mdx])
+            step = torch.where(seen, toward_fit, torch.zeros((), device=feats.device))
+            out = torch.cat([out[:, :, :1] + step[:, :, None].to(out.dtype), out[:, :, 1:]], dim=2)
         return out
 
 

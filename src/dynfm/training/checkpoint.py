@@ -31,6 +31,7 @@ from dynfm.networks.model_folder import (
 )
 
 OPTIM_FILE = "optimizer.safetensors"
+EMA_DIR = "ema"
 
 
 # ----------------------------------------------------------------------------- optimizer state
@@ -77,14 +78,21 @@ def save_checkpoint(
     optimizer: torch.optim.Optimizer,
     train_state: dict[str, Any],
     keep: int = 2,
+    ema_state: dict[str, torch.Tensor] | None = None,
 ) -> Path:
-    """Write ``root/step-XXXXXXX/`` under a temporary name, rename it in, then move ``latest``."""
+    """Write ``root/step-XXXXXXX/`` under a temporary name, rename it in, then move ``latest``.
+
+    ``ema_state`` (the weights' moving average, ``TrainConfig.ema_decay``) goes into ``ema/``, a
+    model folder of its own, so a resumed run continues the same average.
+    """
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step-{step:07d}"
     tmp = make_temp_dir(root, f".step-{step:07d}")
     try:
         save_model(tmp, model_state, model_config)
+        if ema_state is not None:
+            save_model(tmp / EMA_DIR, ema_state, model_config)
         otensors, ometa = optimizer_tensors(optimizer)
         save_tensors(tmp / OPTIM_FILE, otensors, {"format": FORMAT})
         cfg = read_config(tmp)

@@ -68,6 +68,11 @@ class TrainConfig:
     # "context": horizon MSE in context-normalized units (first recipe); "mse": the benchmark's MSE
     # (squared error summed over dimensions, in data units times `val_scale` given to train()).
     val_metric: str = "context"
+    # Fine-tuning: validate, keep and return an exponential moving average of the weights (decay per
+    # step, ramped in as min(decay, (1 + t) / (10 + t))) instead of the last step's. At a high peak
+    # learning rate the last step's weights carry optimizer noise that costs most where errors are
+    # smallest (the horizon's first step); the average removes much of it. None: the last step's.
+    ema_decay: float | None = None
 
     def __post_init__(self) -> None:
         if self.precision not in ("auto", "bf16", "fp32"):
@@ -81,6 +86,8 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         if self.warmup_frac is not None and not 0.0 <= float(self.warmup_frac) < 1.0:
             raise ValueError(f"TrainConfig.warmup_frac must be in [0, 1), got {self.warmup_frac}")
+        if self.ema_decay is not None and not 0.0 < float(self.ema_decay) < 1.0:
+            raise ValueError(f"TrainConfig.ema_decay must be in (0, 1) or None, got {self.ema_decay}")
         if self.max_seconds is not None and not float(self.max_seconds) > 0:
             raise ValueError(
                 "TrainConfig.max_seconds must be > 0 (a budget in which no optimizer step fits), "

@@ -109,6 +109,20 @@ def write_curves(out_dir: Path, history: list[dict[str, Any]]) -> None:
 # ----------------------------------------------------------------------------- the loop
 
 
+def _clone(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+@torch.no_grad()
+def _ema_update(ema: dict[str, torch.Tensor], model: torch.nn.Module, decay: float) -> None:
+    """``ema <- decay · ema + (1 - decay) · weights`` for floating tensors; others are copied."""
+    for k, v in model.state_dict().items():
+        if v.is_floating_point():
+            ema[k].mul_(decay).add_(v.detach(), alpha=1.0 - decay)
+        else:
+            ema[k].copy_(v)
+
+
 def train(
     model: DynTransformer,
     train_set: TrajectorySet,
@@ -161,6 +175,7 @@ def train(
         "stopped_by": "schedule",
     }
     best_state: dict[str, torch.Tensor] | None = None
+    ema = _clone(model) if cfg.ema_decay is not None else None
     out = Path(out_dir) if out_dir is not None else None
     ck_root = out / "checkpoints" if out is not None else None
     if out is not None and resume:
@@ -180,6 +195,10 @@ def train(
                 )
             meta = ckpt.load_checkpoint(last, model, opt, expected_config=mcfg.to_dict())
             state.update(meta["train_state"]["state"])
+            if ema is not None:  # ema_decay is part of the compared config, so the folder is there
+                ema_model = DynTransformer(mcfg)
+                model_folder.load_model_state(last / ckpt.EMA_DIR, ema_model, expected_config=mcfg.to_dict())
+                ema = _clone(ema_model)
             if (out / "best" / model_folder.CONFIG_FILE).is_file():
                 best_model = DynTransformer(mcfg)
                 model_folder.load_model_state(out / "best", best_model, expected_config=mcfg.to_dict())
@@ -208,6 +227,7 @@ def train(
                 optimizer=opt,
                 train_state=ts,
                 keep=cfg.keep_checkpoints,
+                ema_state=ema,
             )
             write_curves(out, state["history"])
         if world > 1:
@@ -227,6 +247,8 @@ def train(
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
+        if ema is not None:
+            _ema_update(ema, model, min(float(cfg.ema_decay), (2.0 + step) / (11.0 + step)))
         state["step"] = step + 1
         state["tokens"] += tokens_per_step
         state["loss_sum"] += float(loss.detach())
@@ -257,6 +279,9 @@ def train(
             dist.all_reduce(flag, op=dist.ReduceOp.MAX)
             over_time = bool(flag[0] > 0)
         if vdata is not None and (state["step"] % cfg.val_every == 0 or done or over_time):
+            live = _clone(model) if ema is not None else None
+            if ema is not None:  # validate (and keep) the average, then train on from the live weights
+                model.load_state_dict(ema)
             val = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale)
             event = {"step": state["step"], "val_loss": val, "elapsed_s": round(elapsed, 3)}
             if cfg.val_input_flip:
@@ -269,12 +294,14 @@ def train(
             state["history"].append(event)
             if state["best_val"] is None or val < state["best_val"]:
                 state["best_val"], state["best_step"], state["bad_evals"] = val, state["step"], 0
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                best_state = _clone(model)
                 if out is not None and rank == 0:
                     best_info = {"step": state["step"], "val": val}
                     model_folder.save_model(out / "best", best_state, mcfg.to_dict(), info=best_info)
             else:
                 state["bad_evals"] += 1
+            if live is not None:
+                model.load_state_dict(live)
             say(f"step {state['step']} val {val:.5f} (best {state['best_val']:.5f} at {state['best_step']})")
             if cfg.patience is not None and state["bad_evals"] >= cfg.patience:
                 state["stopped_early"] = True
@@ -295,6 +322,8 @@ def train(
 
     if cfg.restore_best and best_state is not None:
         model.load_state_dict(best_state)
+    elif ema is not None:
+        model.load_state_dict(ema)
     wall = time.perf_counter() - t_start
     cpu = time.process_time() - c_start
     losses = [r["train_loss"] for r in state["history"] if "train_loss" in r]
@@ -325,7 +354,8 @@ def train(
             "final_train_loss": result.train_loss,
             "best_val": result.best_val,
             "best_step": result.best_step,
-            "weights": "best validation" if (cfg.restore_best and best_state is not None) else "last step",
+            "weights": ("best validation" if (cfg.restore_best and best_state is not None) else "last step")
+            + (" (moving average)" if ema is not None else ""),
             "train_config": cfg.to_dict(),
             "world_size": world,
             "bf16_autocast": bf16,
