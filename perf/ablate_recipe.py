@@ -62,17 +62,17 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         "level-scale": ({**base, **sched, **mse, **ctx}, {"level_scale": True}, True),
         "r2": ({**base, **sched, **mse, **ctx}, arch_all, True),
         "r2-lr3e-4": ({**base, **sched, **mse, **ctx, "lr": 3e-4}, arch_all, True),
-        "r2-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, arch_all, True),
+        "r2-lr3e-3": (r2_3e3, arch_all, True),
         "r2-fm-lr1e-4": ({**base, **sched, **mse, **ctx, "lr": 1e-4}, {}, True),
         "r2-fm-lr3e-4": ({**base, **sched, **mse, **ctx, "lr": 3e-4}, {}, True),
         "r2-fm-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {}, True),
-        "r2-fm-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {}, True),
+        "r2-fm-lr3e-3": (r2_3e3, {}, True),
         # the in-context least-squares feature (`context_fit`): st from scratch with it; fm grown to
         # it at fine-tuning (its input columns start at zero)
         "r2-fit": ({**base, **sched, **mse, **ctx}, {**arch_all, "context_fit": True}, True),
-        "r2-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {**arch_all, "context_fit": True}, True),
+        "r2-fit-lr3e-3": (r2_3e3, {**arch_all, "context_fit": True}, True),
         "r2-fm-fit-lr1e-3": ({**base, **sched, **mse, **ctx, "lr": 1e-3}, {"context_fit": True}, True),
-        "r2-fm-fit-lr3e-3": ({**base, **sched, **mse, **ctx, "lr": 3e-3}, {"context_fit": True}, True),
+        "r2-fm-fit-lr3e-3": (r2_3e3, {"context_fit": True}, True),
         # the weights' moving average (`ema_decay`; ramped in as min(decay, (1 + t) / (10 + t))): the
         # step-0 error grows with the peak learning rate (the fm grid); does averaging take it back?
         "r2-fit-lr3e-3-ema": ({**r2_3e3, "ema_decay": 0.99}, {**arch_all, "context_fit": True}, True),

@@ -36,7 +36,7 @@ import torch.distributed as dist
 from dynfm.data.trajectory import TrajectorySet
 from dynfm.fileio import atomic_write_bytes, atomic_write_text
 from dynfm.networks import model_folder
-from dynfm.networks.transformer import DynTransformer
+from dynfm.networks.transformer import DynTransformer, TransformerConfig
 from dynfm.training import checkpoint as ckpt
 from dynfm.training.config import TrainConfig, TrainResult, lr_at, total_steps, warmup_of
 from dynfm.training.step import TrainingData, sample_batch, training_loss, use_bf16, validation_loss
@@ -111,6 +111,13 @@ def write_curves(out_dir: Path, history: list[dict[str, Any]]) -> None:
 
 def _clone(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def _folder_state(folder: Path, mcfg: TransformerConfig) -> dict[str, torch.Tensor]:
+    """The weights of a model folder written by this run (``best/``, a checkpoint's ``ema/``)."""
+    scratch = DynTransformer(mcfg)
+    model_folder.load_model_state(folder, scratch, expected_config=mcfg.to_dict())
+    return _clone(scratch)
 
 
 @torch.no_grad()
@@ -196,13 +203,9 @@ def train(
             meta = ckpt.load_checkpoint(last, model, opt, expected_config=mcfg.to_dict())
             state.update(meta["train_state"]["state"])
             if ema is not None:  # ema_decay is part of the compared config, so the folder is there
-                ema_model = DynTransformer(mcfg)
-                model_folder.load_model_state(last / ckpt.EMA_DIR, ema_model, expected_config=mcfg.to_dict())
-                ema = _clone(ema_model)
+                ema = _folder_state(last / ckpt.EMA_DIR, mcfg)
             if (out / "best" / model_folder.CONFIG_FILE).is_file():
-                best_model = DynTransformer(mcfg)
-                model_folder.load_model_state(out / "best", best_model, expected_config=mcfg.to_dict())
-                best_state = {k: v.clone() for k, v in best_model.state_dict().items()}
+                best_state = _folder_state(out / "best", mcfg)
             say(f"resumed from {last} at step {state['step']}")
 
     net: torch.nn.Module = model
@@ -247,8 +250,9 @@ def train(
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
-        if ema is not None:
-            _ema_update(ema, model, min(float(cfg.ema_decay), (2.0 + step) / (11.0 + step)))
+        if ema is not None:  # ramped in over the first steps: t = the steps done
+            t = step + 1
+            _ema_update(ema, model, min(float(cfg.ema_decay), (1.0 + t) / (10.0 + t)))
         state["step"] = step + 1
         state["tokens"] += tokens_per_step
         state["loss_sum"] += float(loss.detach())
