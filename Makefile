@@ -40,20 +40,20 @@ bench: $(STAMP)
 # The published leaderboard, into leaderboard/results/, then the leaderboard and the README's results
 # block. Every run is appended as it finishes, so an interrupted `make publish` resumes where it stopped.
 # * The step-budgeted protocols (benchmark/quick-steps.yaml, ip02-fewshot-steps.yaml): the second
-#   recipe (st, fm-pre, fm-ft), fm-pre-mech, the baselines ours and the paper's, the references.
-#   About 4 h on a 2-core CPU (`dynfm bench plan --protocol quick-steps`); budgets in optimizer
+#   recipe (st, fm-pre, fm-ft), fm-pre-mech and fm-ft-mech, the baselines ours and the paper's, the references.
+#   About 6 h on a 2-core CPU (`dynfm bench plan --protocol quick-steps`; fm-ft-mech adds 2 of them); budgets in optimizer
 #   steps, so other jobs may share the CPU (only the recorded seconds change).
 # * The first recipe's protocols (quick.yaml, ip02-fewshot.yaml, and the budget study ft-budget.yaml):
 #   wall-clock budgets, so run nothing else meanwhile.
 # PUBLISH_MODELS: the built-ins whose class says `published = True` (dynfm.models.catalog; a test
 # checks it, and that each is in STEP_MODELS or R1_MODELS).
-PUBLISH_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control
-STEP_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech
-R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech
+PUBLISH_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech fm-ft-mech fm-pre-mech-bounded st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control
+STEP_MODELS ?= persistence parrot oracle context-lr lr lr-paper fnn fnn-paper st fm-pre fm-ft fm-pre-mech fm-ft-mech fm-pre-mech-bounded
+R1_MODELS ?= persistence parrot oracle context-lr lr fnn st-r1 fm-pre-r1 fm-ft-r1 fm-pre-control fm-ft-control fm-pre-mech fm-pre-mech-bounded
 BUDGET_MODELS ?= fm-ft-r1 st-r1 fnn lr fm-pre-r1 persistence
 # CONTROL_MODELS: the closed-loop track (benchmark/control/control-steps.yaml, docs/control.md); step
 # budgets, one controller at a time (its latency is per thread). The fm rows cost about 20 min each.
-CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre fm-pre-mech fm-ft fm-ft-mech
+CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st fm-pre fm-pre-mech fm-ft fm-ft-mech fm-pre-mech-bounded
 # The first recipe's models in closed loop on `control` (quick's budgets, as on their open-loop board), and
 # the swing-up task (benchmark/control/control-swingup.yaml; 400 steps an episode, so no fm rows yet).
 CONTROL_R1_MODELS ?= lqr oracle persistence context-lr lr fnn st-r1 fm-pre-r1 fm-pre-control fm-ft-r1 fm-ft-control

@@ -4,10 +4,12 @@
 
 Prints, per dataset with a validation split, the MSE (the paper's: mean over the horizon of the
 squared Euclidean error) of each model and of persistence on the first N validation windows,
-c = 32, m = 32. With ``--flip-inputs`` a second table gives each model's MSE with the future
-inputs flipped in sign and zeroed, and the ratio true / flipped: a model that uses its inputs has
-a ratio well below 1 wherever the inputs move the system. It is what a model card quotes right
-after training; the leaderboard's numbers come from the test windows through `dynfm bench run`.
+c = 32, m = 32. ``--fit-clamp C …`` adds, for every model with an in-context fit, its score with
+the fit's rollout bounded at ±C context stds. With ``--flip-inputs`` a second table gives each
+model's MSE with the future inputs flipped in sign and zeroed, and the ratio true / flipped: a
+model that uses its inputs has a ratio well below 1 wherever the inputs move the system. It is
+what a model card quotes right after training; the leaderboard's numbers come from the test
+windows through `dynfm bench run`.
 Validation windows only, so that looking at these numbers while choosing a checkpoint cannot
 tune anything on the test set.
 """
@@ -35,7 +37,18 @@ def main() -> None:
         metavar="LABEL=DIR",
         help="also score the weights in DIR (zero-shot, as fm-pre does), under the column LABEL",
     )
+    ap.add_argument(
+        "--fit-clamp",
+        nargs="+",
+        type=float,
+        default=[],
+        metavar="C",
+        help="also score every model with an in-context fit with the fit's rollout bounded at ±C context "
+        "stds (TransformerConfig.fit_clamp), as column MODEL@C: the bounded-fit probe of docs/recipe.md",
+    )
     args = ap.parse_args()
+
+    import dataclasses
 
     import torch
 
@@ -44,18 +57,29 @@ def main() -> None:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    preds = {name: models.get(name) for name in args.models}
+    makers = {name: (lambda name=name: models.get(name)) for name in args.models}
     for item in args.checkpoint:
         label, _, folder = item.partition("=")
         if not folder:
             raise SystemExit(f"--checkpoint {item!r}: expected LABEL=DIR")
-        preds[label] = models.get("fm-pre", checkpoint=folder, predict_batch_size=256)
+        makers[label] = lambda folder=folder: models.get("fm-pre", checkpoint=folder, predict_batch_size=256)
+    if any(not c > 0 for c in args.fit_clamp):
+        raise SystemExit(f"--fit-clamp {args.fit_clamp}: every bound must be > 0")
+    preds = {}
+    for name, make in makers.items():
+        preds[name] = make()
+        cfg = getattr(preds[name], "cfg", None)
+        for c in args.fit_clamp if cfg is not None and cfg.context_fit else ():
+            probe = make()  # the same weights, the fit's rollout bounded at ±c
+            probe.cfg = probe.model.cfg = dataclasses.replace(cfg, fit_clamp=c)
+            preds[f"{name}@{c:g}"] = probe
     preds["persistence"] = models.get("persistence")
     for name, m in preds.items():
         sha = getattr(m, "checkpoint_sha256", None)
         if sha:
             print(f"{name}: weights sha256 {sha[:16]}…")
-    header = f"{'dataset (val windows)':<34}" + "".join(f"{n:>16}" for n in preds)
+    width = {n: max(16, len(n) + 2) for n in preds}  # a long model name keeps its column apart
+    header = f"{'dataset (val windows)':<34}" + "".join(f"{n:>{width[n]}}" for n in preds)
     print(header)
     flips: list[str] = []
     for ds in args.datasets:
@@ -64,17 +88,19 @@ def main() -> None:
         row = f"{ds + f' ({len(xc)})':<34}"
         for name, m in preds.items():
             mse = float(((m.predict(xc, uc, uf) - xf) ** 2).sum(-1).mean())
-            row += f"{mse:>16.4g}"
+            row += f"{mse:>{width[name]}.4g}"
             if args.flip_inputs and name != "persistence":
                 flipped = float(((m.predict(xc, uc, -uf) - xf) ** 2).sum(-1).mean())
                 zeroed = float(((m.predict(xc, uc, np.zeros_like(uf)) - xf) ** 2).sum(-1).mean())
                 flips.append(
-                    f"{ds:<28}{name:<18}{mse:>12.4g}{flipped:>12.4g}{zeroed:>12.4g}{mse / max(flipped, 1e-30):>14.3f}"
+                    f"{ds:<28}{name:<22}{mse:>12.4g}{flipped:>12.4g}{zeroed:>12.4g}{mse / max(flipped, 1e-30):>14.3f}"
                 )
         print(row)
     if flips:
-        print(f"\n{'dataset (val windows)':<28}{'model':<18}{'true u':>12}{'flipped u':>12}{'zero u':>12}"
-              f"{'true/flipped':>14}")
+        print(
+            f"\n{'dataset (val windows)':<28}{'model':<22}{'true u':>12}{'flipped u':>12}{'zero u':>12}"
+            f"{'true/flipped':>14}"
+        )
         print("\n".join(flips))
 
 

@@ -153,6 +153,7 @@ def test_claims_hold_on_paper_like_results() -> None:
         "X1": "not measured",
         "X2": "not measured",
         "X3": "not measured",
+        "X3b": "not measured",
     }, v
 
 
@@ -216,6 +217,9 @@ def test_mech_claim_needs_fm_pre_mech_below_persistence_and_fm_pre_everywhere() 
     assert verdicts(es)["X3"] == "fails"
     ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.FIRST_RECIPE)}
     assert "cartpole-hw: fm-pre-mech 40 vs persistence 30, fm-pre-r1 500" in ev["X3"]
+    assert verdicts(es)["X3b"] == "not measured"  # the bounded twin has its own row
+    es.append(_e("fm-pre-mech-bounded", HW, 0.0, 25.0, 25.0, 25.0, "zero-shot"))
+    assert verdicts(es)["X3b"] == "holds" and verdicts(es)["X3"] == "fails"
 
 
 def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> None:
@@ -318,7 +322,7 @@ def test_a_renamed_model_gets_its_former_names_budget_in_the_budget_table() -> N
 def test_each_role_set_judges_its_own_models(roles: claims.Roles) -> None:
     assert verdicts(paper_like(roles), roles) == {
         "F1": "holds", "F2": "holds", "F3": "holds", "F4": "holds", "F5": "holds", "F6": "holds",
-        "X1": "not measured", "X2": "not measured", "X3": "not measured",
+        "X1": "not measured", "X2": "not measured", "X3": "not measured", "X3b": "not measured",
     }
     for other in claims.ROLE_SETS:  # another recipe's roles find none of their Ft / Pre here
         if other.ft != roles.ft:

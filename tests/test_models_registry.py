@@ -54,6 +54,7 @@ FAST = {
     "fm-ft-control": {"steps": 2, "batch_size": 8, "precision": "fp32"},
     "fm-pre-mech": {},
     "fm-ft-mech": {"steps": 2, "batch_size": 8, "precision": "fp32"},
+    "fm-pre-mech-bounded": {},
     "persistence": {},
     "parrot": {},
     "oracle": {},
@@ -163,3 +164,26 @@ def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypa
     monkeypatch.setenv("DYNFM_FM_PRE_MECH", str(tiny_ckpt))
     model = models.from_config(folder / "config.yaml")
     assert model.name == name
+
+
+def test_fm_pre_mech_bounded_is_fm_pre_mech_with_the_fit_bounded_where_inputs_vary(tmp_path: Path) -> None:
+    """The same weights (same sha256) and the same forecasts without inputs; with varying inputs
+    the fit's rollout is bounded at ±3 context stds, so a diverging fit moves the forecast less."""
+    cfg = TransformerConfig(**{**TINY.to_dict(), "residual": True, "level_scale": True, "context_fit": True})
+    torch.manual_seed(0)
+    net = DynTransformer(cfg)
+    with torch.no_grad():  # make the fit's input columns matter
+        net.embed.hidden.weight[:, -cfg.d_fit :] += 0.5
+    ckpt.save_model(tmp_path, net.state_dict(), cfg.to_dict(), info={"note": "test"})
+    mech = models.get("fm-pre-mech", checkpoint=str(tmp_path))
+    bounded = models.get("fm-pre-mech-bounded", checkpoint=str(tmp_path))
+    assert bounded.checkpoint_sha256 == mech.checkpoint_sha256
+    assert bounded.cfg.fit_clamp == 3.0 and bounded.cfg.fit_clamp_forced_only and mech.cfg.fit_clamp == 20.0
+    t = np.arange(64, dtype=np.float32)
+    x = np.stack([np.exp(0.08 * t), 0.08 * np.exp(0.08 * t)], -1)[None]  # a fit that diverges
+    xc, xf = x[:, :32], x[:, 32:]
+    still = np.zeros((1, 32, 1), np.float32)
+    assert np.allclose(bounded.predict(xc, still, still), mech.predict(xc, still, still))
+    u = np.sin(t / 3.0)[None, :, None].astype(np.float32)
+    a, b = bounded.predict(xc, u[:, :32], u[:, 32:]), mech.predict(xc, u[:, :32], u[:, 32:])
+    assert not np.allclose(a, b) and np.isfinite(a).all() and xf.shape == a.shape

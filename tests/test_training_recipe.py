@@ -194,6 +194,29 @@ def test_fit_gate_makes_the_fit_the_next_state_base_where_a_state_is_observed() 
         TransformerConfig(**{**TINY.to_dict(), "fit_gate": True})
 
 
+def test_fit_clamp_bounds_the_fit_rollout_and_grows_onto_the_default() -> None:
+    """`fit_clamp` clips the fit's rollout to ±clamp context stds: an unstable context (a growing
+    exponential) drives the default fit to its ±20 bound, a clamp of 3 to ±3; where the fit stays
+    inside the bound, both agree. An old config loads with the default; a bad clamp is named."""
+    t = torch.arange(64, dtype=torch.float32)
+    x = torch.stack([torch.exp(0.08 * t), 0.08 * torch.exp(0.08 * t)], -1)[None]
+    u = torch.zeros(1, 64, 1)
+    fit_cfg = TransformerConfig(**{**TINY_R2.to_dict(), "context_fit": True})
+    tight = TransformerConfig(**{**fit_cfg.to_dict(), "fit_clamp": 3.0})
+    wide = build_features(x, u, 32, fit_cfg).feats[0, :, -fit_cfg.max_dx :]
+    bounded = build_features(x, u, 32, tight).feats[0, :, -tight.max_dx :]
+    assert wide.abs().max() == pytest.approx(20.0) and bounded.abs().max() == pytest.approx(3.0)
+    inside = wide.abs().max(-1).values < 3.0
+    assert inside[:20].all() and torch.allclose(wide[inside], bounded[inside])
+    old = {k: v for k, v in fit_cfg.to_dict().items() if k != "fit_clamp"}
+    assert TransformerConfig.from_dict(old).fit_clamp == 20.0
+    grown = DynTransformer(tight).eval()
+    grown.load_grown(DynTransformer(fit_cfg).state_dict(), fit_cfg)  # same weights, a tighter bound
+    for bad in (0.0, -1.0, True, "3"):
+        with pytest.raises(ValueError, match="fit_clamp must be a number > 0"):
+            TransformerConfig(**{**fit_cfg.to_dict(), "fit_clamp": bad})
+
+
 # ----------------------------------------------------------------------------- the loop
 
 

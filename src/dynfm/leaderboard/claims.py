@@ -29,7 +29,8 @@ so they compare with the first recipe's models whatever the roles:
   fraction of every dataset with inputs;
 * X3 "pretraining on mechanical fields with inputs (``rkhs-mech``) makes zero-shot prediction
   useful where actions matter": median(``fm-pre-mech``) below both persistence's and the roles'
-  Pre's, zero-shot, on every actuated dataset, the held-out IP02 rig included.
+  Pre's, zero-shot, on every actuated dataset, the held-out IP02 rig included; X3b the same for
+  ``fm-pre-mech-bounded`` (the same weights, the in-context fit's rollout bounded).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from dataclasses import dataclass
 from dynfm.leaderboard.tables import Entry, fmt, pct
 
 FT_CTL, PRE_CTL = "fm-ft-control", "fm-pre-control"
-PRE_MECH, PERSISTENCE = "fm-pre-mech", "persistence"
+PRE_MECH, PRE_MECH_BOUNDED, PERSISTENCE = "fm-pre-mech", "fm-pre-mech-bounded", "persistence"
 FIXED = "cartpole-fixed-zero"
 WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
 ACTUATED = (*WITH_ACTIONS, "cartpole-ip02-hw")  # X3 adds the held-out rig, scored zero-shot
@@ -238,8 +239,9 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
         notes.append(f"{ds}: Pre {fmt(p.median)} vs " + ", ".join(f"{e.model} {fmt(e.median)}" for e in rivals))
         if any(p.median <= e.median for e in rivals):  # Pre as good as a trained model: competitive
             fails.append(ds)
-    verdict, ev = _tally(checks, notes, fails, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs",
-                         "Pre competitive on")
+    verdict, ev = _tally(
+        checks, notes, fails, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs", "Pre competitive on"
+    )
     out.append(
         Claim(
             "F5",
@@ -275,32 +277,34 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
     # they are measured against the first recipe's models whichever recipe plays the roles
     out.append(_control_claim(v, "X1", PRE_CTL, FIRST_RECIPE.pre, smallest=False))
     out.append(_control_claim(v, "X2", FT_CTL, FIRST_RECIPE.ft, smallest=True))
-    out.append(_mech_claim(v, PRE))
+    out.append(_mech_claim(v, PRE, "X3", PRE_MECH, ""))
+    out.append(_mech_claim(v, PRE, "X3b", PRE_MECH_BOUNDED, f", with the in-context fit bounded ({PRE_MECH_BOUNDED})"))
     return out
 
 
-def _mech_claim(v: _View, PRE: str) -> Claim:
-    """X3: fm-pre-mech zero-shot below both persistence and the roles' Pre on every actuated dataset."""
+def _mech_claim(v: _View, PRE: str, cid: str, model: str, how: str) -> Claim:
+    """X3 (X3b): ``model`` zero-shot below both persistence and the roles' Pre on every actuated dataset."""
     checks, worse, notes = 0, [], []
     for ds in ACTUATED:
-        mech, pers, pre = (v.one(m, ds, 0.0) for m in (PRE_MECH, PERSISTENCE, PRE))
+        mech, pers, pre = (v.one(m, ds, 0.0) for m in (model, PERSISTENCE, PRE))
         if mech is None or pers is None or pre is None:
             continue
         checks += 1
-        notes.append(
-            f"{ds}: {PRE_MECH} {fmt(mech.median)} vs {PERSISTENCE} {fmt(pers.median)}, {PRE} {fmt(pre.median)}"
-        )
+        notes.append(f"{ds}: {model} {fmt(mech.median)} vs {PERSISTENCE} {fmt(pers.median)}, {PRE} {fmt(pre.median)}")
         if mech.median >= min(pers.median, pre.median):
             worse.append(ds)
     verdict, ev = _tally(
-        checks, notes, worse, f"needs {PRE_MECH}, {PERSISTENCE} and {PRE} zero-shot on a dataset with inputs",
+        checks,
+        notes,
+        worse,
+        f"needs {model}, {PERSISTENCE} and {PRE} zero-shot on a dataset with inputs",
         "not below both on",
     )
     return Claim(
-        "X3",
+        cid,
         "(beyond the paper) Pretraining on mechanical fields with inputs makes zero-shot prediction useful "
-        "where actions matter.",
-        f"median({PRE_MECH}) < median({PERSISTENCE}) and < median({PRE}) zero-shot, each actuated dataset "
+        f"where actions matter{how}.",
+        f"median({model}) < median({PERSISTENCE}) and < median({PRE}) zero-shot, each actuated dataset "
         "(the IP02 rig included)",
         verdict,
         ev,

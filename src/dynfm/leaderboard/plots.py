@@ -48,6 +48,7 @@ FIXED_COLORS = {
     "fm-pre-r1": "#ff7f0e",
     "fm-pre-control": "#bcbd22",
     "fm-pre-mech": "#ffbb78",
+    "fm-pre-mech-bounded": "#d99a3e",  # fm-pre-mech's hue, darker
     "fnn": "#1f77b4",
     "fnn-paper": "#aec7e8",
     "lr": "#17becf",

@@ -364,8 +364,9 @@ def dataset_tables(
     gone = set(absent_models(entries, protocol, dataset))
     mine = [e for e in entries if e.protocol == protocol and e.dataset == dataset and e.model not in gone]
     fracs = sorted({e.fraction for e in mine})
-    models = sorted(
-        {e.model for e in mine}, key=lambda m: min((e.rank or 999, e.median or math.inf) for e in mine if e.model == m)
+    models = sorted(  # ties (equal medians) by name, so the order does not depend on set iteration
+        {e.model for e in mine},
+        key=lambda m: (min((e.rank or 999, e.median or math.inf) for e in mine if e.model == m), m),
     )
     wide = []
     for m in models:
@@ -375,7 +376,7 @@ def dataset_tables(
             row.append("" if e is None else ("not applicable" if e.n == 0 and e.n_na else e.range_text()))
         wide.append(row)
     detail = []
-    for e in sorted(mine, key=lambda e: (e.fraction, e.rank or 999, e.median or math.inf)):
+    for e in sorted(mine, key=lambda e: (e.fraction, e.rank or 999, e.median or math.inf, e.model)):
         detail.append(
             [
                 e.model,

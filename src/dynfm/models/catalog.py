@@ -33,6 +33,7 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "fm-ft-control": ("dynfm.models.foundation", "FMFinetunedControl"),
     "fm-pre-mech": ("dynfm.models.foundation", "FMPretrainedMech"),
     "fm-ft-mech": ("dynfm.models.foundation", "FMFinetunedMech"),
+    "fm-pre-mech-bounded": ("dynfm.models.foundation", "FMPretrainedMechBounded"),
     "persistence": ("dynfm.models.reference", "Persistence"),
     "parrot": ("dynfm.models.reference", "Parrot"),
     "oracle": ("dynfm.models.reference", "Oracle"),

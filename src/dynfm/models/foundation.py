@@ -15,7 +15,8 @@ Two recipes (docs/recipe.md), each under names of its own:
   ``baselines/fm-pre-control/`` (pretraining continued on ``rkhs-control``, whose vector fields
   take an input u) — beyond the paper, to ask whether controlled pretraining data helps.
 * ``fm-pre-mech`` and ``fm-ft-mech``: the second recipe's network pretrained on ``rkhs-mech``
-  (``baselines/fm-pre-mech/``), fine-tuned with the second recipe (docs/recipe.md).
+  (``baselines/fm-pre-mech/``), fine-tuned with the second recipe (docs/recipe.md);
+  ``fm-pre-mech-bounded`` is the same weights zero-shot with the in-context fit's rollout bounded.
 
 A class's ``release`` names the folder of its weights (`dynfm.networks.model_folder.default_checkpoint_dir`).
 A missing checkpoint is an error that says how to make one — never silently random weights.
@@ -50,9 +51,13 @@ class FMPretrainedR1(TransformerPredictor):
     network_preset = None  # zero-shot: no training step to plan
     pretraining_data = ["rkhs-pretrain"]
     release = "fm-pre-r1"  # which baselines/<release>/ holds the weights
+    # inference options set on the released network's config (e.g. the fit's bound); {}: none
+    config_overrides: dict[str, Any] = {}
 
     def __init__(self, checkpoint: str | None = None, **kw: Any) -> None:
         model, meta = load_pretrained(checkpoint, self.release)
+        if self.config_overrides:
+            model.cfg = TransformerConfig(**{**model.cfg.to_dict(), **self.config_overrides})
         self.checkpoint_info = meta.get("info", {})
         # provenance: the harness stores it in every results record of this model
         self.checkpoint_sha256 = (meta.get("weights") or {}).get("sha256")
@@ -191,10 +196,22 @@ class FMPretrainedMech(FMPretrained):
     release = "fm-pre-mech"
 
 
+class FMPretrainedMechBounded(FMPretrainedMech):
+    """``fm-pre-mech-bounded``: ``fm-pre-mech``'s weights, zero-shot, with the in-context fit bounded.
+
+    In every window whose inputs vary, the fit's rollout is clipped to ±3 context stds (instead of
+    ±20): on the feedback-controlled rigs a confounded fit diverges in the horizon and leads the
+    network with it. The bound and its scope were chosen on validation windows (docs/recipe.md,
+    "A bounded fit"); the weights are ``baselines/fm-pre-mech/``'s, unchanged.
+    """
+
+    name = "fm-pre-mech-bounded"
+    config_overrides = {"fit_clamp": 3.0, "fit_clamp_forced_only": True}
+
+
 class FMFinetunedMech(FMFinetuned):
     """``fm-ft-mech``: ``fm-pre-mech`` fine-tuned with the second recipe (``R2_FINETUNE``), as ``fm-ft`` is."""
 
     name = "fm-ft-mech"
-    published = False  # not on the committed leaderboard yet
     pretraining_data = ["rkhs-pretrain", "rkhs-mech"]
     release = "fm-pre-mech"

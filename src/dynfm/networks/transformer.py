@@ -62,6 +62,14 @@ class TransformerConfig:
     # did). The fit's one-step error is a fraction of persistence's on most rigs; a deep stack
     # trained for a few hundred steps does not get that precise by itself (docs/recipe.md).
     fit_gate: bool = False
+    # With `context_fit`: the fit's rollout is clipped to this many context stds per dimension. On
+    # the feedback-controlled rigs a confounded fit diverges in the horizon; a tight bound keeps a
+    # wrong fit from leading the network far (docs/recipe.md, "A bounded fit").
+    fit_clamp: float = 20.0
+    # With `fit_clamp`: bound only the windows whose inputs vary, where the context cannot tell the
+    # input's gain from the state's; an unforced window's fit is identified, and its divergence (a
+    # falling pole) real, so it keeps the default bound (CONTEXT_FIT_CLAMP).
+    fit_clamp_forced_only: bool = False
 
     def __post_init__(self) -> None:
         for f in ("max_dx", "max_du", "d_model", "n_layers", "n_heads", "d_ff", "patch"):
@@ -72,9 +80,11 @@ class TransformerConfig:
             raise ValueError(f"d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
         if not self.norm_eps > 0:
             raise ValueError(f"TransformerConfig.norm_eps must be > 0, got {self.norm_eps}")
-        for f in ("residual", "level_scale", "context_fit", "fit_gate"):
+        for f in ("residual", "level_scale", "context_fit", "fit_gate", "fit_clamp_forced_only"):
             if not isinstance(getattr(self, f), bool):
                 raise ValueError(f"TransformerConfig.{f} must be true or false, got {getattr(self, f)!r}")
+        if isinstance(self.fit_clamp, bool) or not isinstance(self.fit_clamp, (int, float)) or not self.fit_clamp > 0:
+            raise ValueError(f"TransformerConfig.fit_clamp must be a number > 0, got {self.fit_clamp!r}")
         if self.fit_gate and not (self.residual and self.context_fit):
             raise ValueError("TransformerConfig.fit_gate needs residual and context_fit")
 
@@ -117,7 +127,7 @@ class TransformerConfig:
 
 # Options added after the first checkpoints were released: absent from an old config.json, they
 # take their defaults (the first recipe).
-OPTIONAL_KEYS = frozenset({"residual", "level_scale", "context_fit", "fit_gate"})
+OPTIONAL_KEYS = frozenset({"residual", "level_scale", "context_fit", "fit_gate", "fit_clamp", "fit_clamp_forced_only"})
 
 PRESETS: dict[str, TransformerConfig] = {
     # The paper's model: 20 layers, about 3.4 M parameters.
@@ -412,17 +422,27 @@ def build_features(
         )
         parts.append(level[:, None].expand(b, t, -1))
     if cfg.context_fit:
-        parts.append(context_fit_rollout(x_in, observed, in_ctx, un, dim_valid))
+        clamp = torch.full((b,), cfg.fit_clamp, device=dev)
+        if cfg.fit_clamp_forced_only:  # inputs that vary anywhere in the window (they are all given)
+            forced = (up.std(1, unbiased=False) > cfg.norm_eps).any(-1)
+            clamp = torch.where(forced, clamp, torch.full_like(clamp, CONTEXT_FIT_CLAMP))
+        parts.append(context_fit_rollout(x_in, observed, in_ctx, un, dim_valid, clamp=clamp))
     feats = torch.cat(parts, dim=-1)
     return Window(feats=feats, x_norm=x_norm, dim_valid=dim_valid, mean=mean, std=std)
 
 
 CONTEXT_FIT_RIDGE = 1.0  # ridge penalty of the in-context fit (normalized units, ~30 pairs per window)
-CONTEXT_FIT_CLAMP = 20.0  # the rollout is clipped to ±20 context stds: an unstable fit cannot blow up
+CONTEXT_FIT_CLAMP = 20.0  # default bound of the rollout (±20 context stds): an unstable fit cannot blow up
 
 
 def context_fit_rollout(
-    x_norm: torch.Tensor, observed: torch.Tensor, in_ctx: torch.Tensor, un: torch.Tensor, dim_valid: torch.Tensor
+    x_norm: torch.Tensor,
+    observed: torch.Tensor,
+    in_ctx: torch.Tensor,
+    un: torch.Tensor,
+    dim_valid: torch.Tensor,
+    *,
+    clamp: float | torch.Tensor = CONTEXT_FIT_CLAMP,
 ) -> torch.Tensor:
     """``[B, T, max_dx]``: at position ``t``, the in-context linear model's prediction of ``x[t+1]``.
 
@@ -431,6 +451,8 @@ def context_fit_rollout(
     Each position then predicts from its own state if observed, else from the model's previous
     prediction — one-step predictions in the context, a free rollout driven by the given inputs
     in the horizon. This is what ``lr`` does with a training set, done with the context alone.
+    Every prediction is clipped to ``±clamp`` (normalized units; a number, or one per window ``[B]``:
+    ``TransformerConfig.fit_clamp``).
     """
     b, t, dx = x_norm.shape
     xs = torch.where(observed[..., None], x_norm, torch.zeros((), device=x_norm.device)) * dim_valid[:, None]
@@ -439,12 +461,13 @@ def context_fit_rollout(
     zp, dy = z[:, :-1] * pair, (xs[:, 1:] - xs[:, :-1]) * pair
     gram = zp.transpose(1, 2) @ zp + CONTEXT_FIT_RIDGE * torch.eye(z.shape[-1], device=x_norm.device)
     w = torch.linalg.solve(gram, zp.transpose(1, 2) @ dy)  # [B, dz, max_dx]
+    bound = torch.as_tensor(clamp, dtype=x_norm.dtype, device=x_norm.device).reshape(-1, 1)
     out = []
     prev = torch.zeros(b, dx, device=x_norm.device)
     for i in range(t):
         state = torch.where(observed[:, i, None], xs[:, i], prev)
         zi = torch.cat([state, un[:, i], torch.ones(b, 1, device=x_norm.device)], dim=-1)
-        prev = (state + (zi[:, None, :] @ w)[:, 0]).clamp(-CONTEXT_FIT_CLAMP, CONTEXT_FIT_CLAMP) * dim_valid
+        prev = torch.minimum(torch.maximum(state + (zi[:, None, :] @ w)[:, 0], -bound), bound) * dim_valid
         out.append(prev)
     return torch.stack(out, dim=1)
 
