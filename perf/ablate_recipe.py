@@ -52,6 +52,7 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
     ctx = {"ctx_min": 32, "ctx_max": 32, "seq_len": 64}
     arch_all = {"residual": True, "level_scale": True}
     r2_3e3 = {**base, **sched, **mse, **ctx, "lr": 3e-3}
+    bound = {"fit_clamp": 3.0, "fit_clamp_forced_only": True}
     out = {
         "r1": (base, {}, False),
         "schedule": ({**base, **sched}, {}, False),
@@ -85,6 +86,9 @@ def variants(steps: int, size: str) -> dict[str, tuple[dict[str, Any], dict[str,
         # the fit's one-step prediction as the next-state base where a state is observed (`fit_gate`)
         "r2-fitgate-lr3e-3": (r2_3e3, {**arch_all, "context_fit": True, "fit_gate": True}, True),
         "r2-fm-fitgate-lr3e-3": (r2_3e3, {"context_fit": True, "fit_gate": True}, True),
+        # the fit's rollout bounded at ±3 context stds where the inputs vary (`fm-pre-mech-bounded`'s)
+        "r2-fitbound-lr3e-3": (r2_3e3, {**arch_all, "context_fit": True, **bound}, True),
+        "r2-fm-fitbound-lr3e-3": (r2_3e3, {"context_fit": True, **bound}, True),
     }
     return out
 
