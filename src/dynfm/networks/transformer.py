@@ -424,7 +424,7 @@ def build_features(
     if cfg.context_fit:
         clamp = torch.full((b,), cfg.fit_clamp, device=dev)
         if cfg.fit_clamp_forced_only:  # inputs that vary anywhere in the window (they are all given)
-            forced = (up.std(1, unbiased=False) > cfg.norm_eps).any(-1)
+            forced = (u_std[:, 0] > cfg.norm_eps).any(-1)  # u_std is floored at norm_eps
             clamp = torch.where(forced, clamp, torch.full_like(clamp, CONTEXT_FIT_CLAMP))
         parts.append(context_fit_rollout(x_in, observed, in_ctx, un, dim_valid, clamp=clamp))
     feats = torch.cat(parts, dim=-1)
@@ -467,7 +467,7 @@ def context_fit_rollout(
     for i in range(t):
         state = torch.where(observed[:, i, None], xs[:, i], prev)
         zi = torch.cat([state, un[:, i], torch.ones(b, 1, device=x_norm.device)], dim=-1)
-        prev = torch.minimum(torch.maximum(state + (zi[:, None, :] @ w)[:, 0], -bound), bound) * dim_valid
+        prev = (state + (zi[:, None, :] @ w)[:, 0]).clamp(-bound, bound) * dim_valid
         out.append(prev)
     return torch.stack(out, dim=1)
 
