@@ -1,0 +1,31 @@
+# ladder-4: rung 4 of the budget ladder (docs/protocols.md, "Budget ladders"): the four paper datasets
+# and quick-steps' test windows, with every training budget a power of 4 of rung 1's. st, fm-ft and fm-ft-mech
+# run 6,400 optimizer steps of 16 windows (their validation-chosen recipe; only the schedule's length
+# changes, and validation runs 8 times a schedule); fnn and fnn-paper at most 64 epochs
+# (their recipe's early stopping, no step cap); lr is closed form (its rows are ladder-1's). Every ok record
+# of a fit carries its cost (require_cost). max_seconds is only a guard: a fit it stops says so.
+name: ladder-4
+description: "budget ladder, rung 4: transformers 6,400 steps of 16 windows, fnn at most 64 epochs; 2 repeats"
+c: 32
+m: 32
+fractions: [0.02]
+repeats: 2
+zero_shot_repeats: 1
+seed: 0
+batch_size: 1024
+example_window: 0
+timeouts: {fit_s: 14400, predict_s: 600}
+require_cost: true
+ladder: {name: ladder, rung: 4}
+datasets:
+  - {id: cartpole-fixed-zero@v1, max_test_windows: 500}
+  - {id: cartpole-random-pink@v1, max_test_windows: 500}
+  - {id: furuta-qube-hw@v1, max_test_windows: 500}
+  - {id: cartpole-hw@v1, max_test_windows: 500}
+budgets:
+  fnn: {max_epochs: 64, max_steps: null, max_seconds: 14400}
+  fnn-paper: {max_epochs: 64, max_steps: null, max_seconds: 14400}
+  st: {steps: 6400, batch_size: 16, epochs: null, val_every: 800, max_seconds: 14400}
+  fm-ft: {steps: 6400, batch_size: 16, epochs: null, val_every: 800, max_seconds: 14400}
+  fm-ft-mech: {steps: 6400, batch_size: 16, epochs: null, val_every: 800, max_seconds: 14400}
+  "*": {}
