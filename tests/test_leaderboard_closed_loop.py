@@ -55,3 +55,50 @@ def test_a_tampered_control_record_is_left_out_and_strict_writes_nothing(results
     strict = build_leaderboard(bad, tmp_path / "strict", strict=True)
     assert strict.nothing_written and "closed-loop" in strict.nothing_written
     assert not (tmp_path / "strict").exists() and res.written
+
+
+def test_the_leaderboard_column_is_read_from_the_open_loop_board_not_the_stamped_value(tmp_path: Path) -> None:
+    """fnn's committed control-steps records stamped quick-steps' median when they ran: 0.972 from 4 runs at
+    10 %, nothing at 100 %. The board reads the open-loop records it ranks instead; a cell it lacks stays blank."""
+    import numpy as np
+
+    from dynfm.control import report
+    from dynfm.leaderboard.closed_loop import board_of
+    from dynfm.leaderboard.tables import fmt
+
+    src = REPO / "leaderboard" / "results" / "fnn"
+    out = tmp_path / "results" / "fnn"
+    out.mkdir(parents=True)
+    shutil.copy2(src / "submission.yaml", out / "submission.yaml")
+    runs = [json.loads(ln) for ln in (src / "results.jsonl").read_text().splitlines()]
+    runs = [r for r in runs if r["protocol"] == "quick-steps"]
+    (out / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in runs))
+    control = [json.loads(ln) for ln in (src / CONTROL_FILE).read_text().splitlines()]
+    control = [r for r in control if r["protocol"] == "control-steps"]
+    top = next(r for r in control if r["fraction"] == 1.0)
+    top["open_loop"]["leaderboard"] = {"protocol": "quick-steps", "median_mse": 123.0, "n_runs": 1}  # a stale stamp
+    (out / CONTROL_FILE).write_text("".join(json.dumps(r) + "\n" for r in control))
+
+    def median(f: float) -> str:
+        return fmt(float(np.median([r["mse"] for r in runs if r["dataset"] == control[0]["dataset"]
+                                    and r["fraction"] == f and r["status"] == "ok"])))
+
+    stamped = {r["fraction"]: (r["open_loop"].get("leaderboard") or {}).get("median_mse") for r in control}
+    assert fmt(stamped[0.1]) != median(0.1)  # the committed records disagree with the board: this test's case
+
+    res = build_leaderboard(tmp_path / "results", tmp_path / "board", make_plots=False)
+    assert not res.nothing_written, res.nothing_written
+    section = (tmp_path / "board" / "README.md").read_text().split("## Closed loop: protocol `control-steps`")[1]
+    cell = {line.split("|")[1].strip(): line.split("|")[-2].strip() for line in section.splitlines()
+            if line.startswith("| MPC(fnn)")}
+    assert cell == {"MPC(fnn) @2%": median(0.02), "MPC(fnn) @10%": median(0.1), "MPC(fnn) @100%": median(1.0)}
+    # `dynfm control report` reads the same results files when it draws the table
+    assert report.table(control, board=report.board_from_results(tmp_path / "results")) == report.table(
+        control, board=board_of(res.entries))
+    # a cell the open-loop board lacks is blank, whatever the record stamped
+    board = {k: v for k, v in board_of(res.entries).items() if k[3] != 1.0}
+    row = next(r for r in report.table(control, board=board) if r[0] == "MPC(fnn) @100%")
+    assert row[-1] == ""
+    # the stamped field of an old record stays readable where no board is given at all
+    row = next(r for r in report.table(control) if r[0] == "MPC(fnn) @10%")
+    assert row[-1] == fmt(stamped[0.1])

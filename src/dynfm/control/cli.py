@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dynfm.control.protocol import builtin_control_protocols, load_control_protocol
 from dynfm.control.records import validate_control_folder, validate_file
-from dynfm.control.report import build_report, markdown
+from dynfm.control.report import board_from_results, build_report, markdown
 from dynfm.control.track import run_control
 from dynfm.models.registry import BUILTINS
 
@@ -54,7 +54,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"dynfm: error: no valid control records{' of protocol ' + args.protocol if args.protocol else ''} "
               f"in {args.results_dir}/*/control.jsonl (run `dynfm control run` first)", file=sys.stderr)
         return 2
-    res = build_report(recs, Path(args.out), args.protocol)
+    # the leaderboard column: the open-loop medians of the results folder as it is now, not as stamped
+    res = build_report(recs, Path(args.out), args.protocol, board=board_from_results(args.results_dir))
     print(res["markdown"])
     print("wrote " + ", ".join(res["files"]))
     return 1 if errs and args.strict else 0

@@ -6,6 +6,14 @@ and both quantities span orders of magnitude. It is computed over the MPC rows t
 numbers (LQR has no model); with fewer than 3 such rows it is reported as not measured, never
 assumed. Each row is one record (model × fraction × repeat); the plot's points are those rows.
 
+The column "open-loop MSE (leaderboard)" is the committed open-loop board's median for the same
+model, dataset and fraction under the open-loop protocol the control protocol names
+(``open_loop.leaderboard``: ``control-steps`` → ``quick-steps``), looked up when the table is drawn
+(`OpenLoopBoard`: the leaderboard build passes its own entries, ``dynfm control report`` reads the
+results files), never the value a control record had stamped into it when it ran — a record run
+before the board's last runs would show a stale median. The stamped ``open_loop.leaderboard`` of
+older records stays readable and is shown only where no board is given at all.
+
 Outputs (written atomically: temp file + rename): ``control.md``, ``cost_vs_mse.png``,
 ``trajectories.png`` (episode 0 of one record per controller: the largest fraction, repeat 0).
 """
@@ -13,13 +21,19 @@ Outputs (written atomically: temp file + rename): ``control.md``, ``cost_vs_mse.
 from __future__ import annotations
 
 import io
+import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dynfm.control.protocol import load_control_protocol
 from dynfm.fileio import atomic_write_bytes
+
+# (open-loop protocol, model, dataset key ``id@vN[+preset]``, fraction rounded to 6 places) → median MSE
+OpenLoopBoard = Mapping[tuple[str, str, str, float], float]
 
 
 def _fmt(v: Any, spec: str = ".3g") -> str:
@@ -81,21 +95,78 @@ def steps_mse_points(records: list[dict[str, Any]]) -> list[tuple[str, float, fl
     return out
 
 
+def board_key(protocol: str, model: str, dataset: str, preset: Any, fraction: float) -> tuple[str, str, str, float]:
+    """The key of one open-loop board cell in an `OpenLoopBoard`."""
+    return (protocol, model, dataset + (f"+{preset}" if preset else ""), round(float(fraction), 6))
+
+
+def open_loop_board_of(control_protocol: str) -> str | None:
+    """The open-loop protocol whose board a control protocol names (``open_loop.leaderboard``), or None
+    where the control protocol cannot be loaded (then no board cell is looked up)."""
+    try:
+        return load_control_protocol(control_protocol).open_loop_leaderboard
+    except (FileNotFoundError, ValueError):
+        return None
+
+
+def board_from_results(results_dir: str | Path) -> dict[tuple[str, str, str, float], float]:
+    """An `OpenLoopBoard` read from ``<results_dir>/*/results.jsonl``: the median MSE of the ok runs of
+    each cell (numpy's median, as the board's tables take it). For ``dynfm control report``, which sits
+    below the leaderboard; the board itself passes its validated entries instead."""
+    runs: dict[tuple[str, str, str, float], list[float]] = {}
+    for path in sorted(Path(results_dir).glob("*/results.jsonl")):
+        for line in path.read_text(encoding="utf-8").splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if r.get("status") != "ok" or not isinstance(r.get("mse"), (int, float)):
+                continue
+            key = board_key(str(r.get("protocol")), str(r.get("model")), str(r.get("dataset")), r.get("preset"),
+                            float(r.get("fraction", -1)))
+            runs.setdefault(key, []).append(float(r["mse"]))
+    return {k: float(np.median(v)) for k, v in runs.items()}
+
+
+def leaderboard_mse(
+    rec: dict[str, Any], board: OpenLoopBoard | None, names: dict[str, str | None] | None = None
+) -> float | None:
+    """The open-loop board's median for a record's model, dataset and fraction; None where the board
+    has no such cell. Without a board (None), the value the record stamped when it ran, if any.
+    ``names`` caches `open_loop_board_of` over one table (a protocol file is read once)."""
+    if board is None:
+        return ((rec.get("open_loop") or {}).get("leaderboard") or {}).get("median_mse")
+    names = {} if names is None else names
+    control = str(rec.get("protocol"))
+    if control not in names:
+        names[control] = open_loop_board_of(control)
+    proto = names[control]
+    if proto is None:
+        return None
+    return board.get(board_key(proto, str(rec.get("model")), str(rec.get("dataset")), rec.get("preset"),
+                               float(rec.get("fraction", 0))))
+
+
 HEADER = [
     "controller", "kind", "success", "steps kept (median)", "mean cost", "median cost", "violation steps", "errored",
     "step p50 ms", "step p99 ms", "open-loop MSE (val)", "open-loop MSE (leaderboard)",
 ]
 
 
-def table(records: list[dict[str, Any]], protocol: str | None = None) -> list[list[str]]:
-    """The closed-loop table's rows (columns `HEADER`), best first: the report's and the leaderboard's."""
+def table(
+    records: list[dict[str, Any]], protocol: str | None = None, board: OpenLoopBoard | None = None
+) -> list[list[str]]:
+    """The closed-loop table's rows (columns `HEADER`), best first: the report's and the leaderboard's.
+
+    The last column comes from ``board`` (`leaderboard_mse`)."""
     out = []
+    names: dict[str, str | None] = {}
     for r in rows(records, protocol):
         if r.get("status") != "ok":
             out.append([label(r), str(r.get("kind")), f"failed: {str(r.get('error'))[:80]}", *[""] * 9])
             continue
         ol = r.get("open_loop") or {}
-        lb = (ol.get("leaderboard") or {}).get("median_mse")
+        lb = leaderboard_mse(r, board, names) if r.get("controller") == "mpc" else None
         out.append([
             label(r), str(r.get("kind")),
             f"{r['success_rate']:.0%} ({r['n_episodes'] - r['failed_episodes']}/{r['n_episodes']})",
@@ -148,11 +219,11 @@ def intro(records: list[dict[str, Any]]) -> str:
     )
 
 
-def markdown(records: list[dict[str, Any]], protocol: str | None = None) -> str:
-    """The closed-loop table (and the correlation line) as Markdown."""
+def markdown(records: list[dict[str, Any]], protocol: str | None = None, board: OpenLoopBoard | None = None) -> str:
+    """The closed-loop table (and the correlation line) as Markdown; ``board`` as in `table`."""
     rs = rows(records, protocol)
     head = "| " + " | ".join(HEADER) + " |\n" + "|---" * len(HEADER) + "|\n"
-    lines = ["| " + " | ".join(r) + " |" for r in table(rs)]
+    lines = ["| " + " | ".join(r) + " |" for r in table(rs, board=board)]
     return intro(rs) + "\n\n" + head + "\n".join(lines) + "\n\n" + correlation_line(rs) + "\n"
 
 
@@ -239,10 +310,12 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
     return True
 
 
-def build_report(records: list[dict[str, Any]], out: Path, protocol: str | None = None) -> dict[str, Any]:
+def build_report(
+    records: list[dict[str, Any]], out: Path, protocol: str | None = None, board: OpenLoopBoard | None = None
+) -> dict[str, Any]:
     """Write the three outputs under ``out``; returns what was written and the correlation."""
     rs = rows(records, protocol)
-    md = markdown(rs)
+    md = markdown(rs, board=board)
     out = Path(out)
     atomic_write_bytes(out / "control.md", md.encode())
     wrote = [str(out / "control.md")]

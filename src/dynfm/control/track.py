@@ -14,8 +14,10 @@ What a run does, and why:
 3. **Open-loop MSE.** The same fitted model, scored on the first ``open_loop.max_windows`` windows
    of the ``open_loop.split`` split (validation by default) with `dynfm.harness.score` — so the
    correlation pairs one fit's open-loop error with *that* fit's closed-loop cost. The committed
-   open-loop leaderboard's median MSE for the same model, dataset and fraction is added where it
-   exists (``open_loop.leaderboard``), read from ``results.jsonl`` files as data.
+   open-loop board's median for the same model, dataset and fraction is not stamped here: the
+   report and the leaderboard read it from the open-loop records when they draw the table
+   (`dynfm.control.report.leaderboard_mse`), so it cannot go stale when the board gains runs.
+   Records written before that carry it as ``open_loop.leaderboard``, which stays readable.
 4. **Episodes.** ``episodes`` initial states from the protocol's seed (the same for every
    controller), each run by `dynfm.control.episode.run_episode`; the control-step latency is the
    wall time of every ``act`` call, on ``threads`` torch threads.
@@ -30,7 +32,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -126,28 +127,6 @@ def open_loop_mse(
         "mse": float(sc["mse"]),
         "nmse": float(sc["nmse"]),
     }
-
-
-def leaderboard_mse(
-    results_dir: Path, model: str, dataset: str, preset: str | None, fraction: float, protocol: str = "quick"
-) -> Any:
-    """Median committed open-loop MSE of ``model`` on ``dataset`` at ``fraction`` under ``protocol``, or None."""
-    path = results_dir / model / "results.jsonl"
-    if preset or not path.exists():
-        return None
-    vals = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            r = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if (r.get("protocol") == protocol and r.get("dataset") == dataset and not r.get("preset")
-                and r.get("status") == "ok" and abs(float(r.get("fraction", -1)) - fraction) < 1e-9
-                and isinstance(r.get("mse"), (int, float))):
-            vals.append(float(r["mse"]))
-    if not vals:
-        return None
-    return {"protocol": protocol, "median_mse": float(np.median(vals)), "n_runs": len(vals)}
 
 
 def _set_threads(n: int) -> None:
@@ -255,11 +234,9 @@ def run_control(
                 rec["checkpoint_sha256"] = ck
             _set_threads(protocol.threads)
             if built.predictor is not None:
-                ol = open_loop_mse(built.predictor, protocol, eval_split, oracle=built.model_name == "oracle")
-                ol["leaderboard"] = leaderboard_mse(
-                    results_dir, built.model_name, protocol.dataset, protocol.preset, f, protocol.open_loop_leaderboard
+                rec["open_loop"] = open_loop_mse(
+                    built.predictor, protocol, eval_split, oracle=built.model_name == "oracle"
                 )
-                rec["open_loop"] = ol
         except Exception as exc:  # noqa: BLE001 - the cell fails, the track goes on
             rec.update(status="failed", error=f"fit: {type(exc).__name__}: {exc}"[:2000])
             rf.append(rec)

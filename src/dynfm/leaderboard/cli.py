@@ -439,7 +439,9 @@ def build_leaderboard(
                 md += [f"![{cap}](plots/{p.relative_to(plots_dir).as_posix()})" for cap, p in figs] + [""]
             sections.append(dsec)
 
-    loop_md, loop_sections, loop_files = closed_loop.render(loop, out, make_plots=make_plots)
+    loop_md, loop_sections, loop_files = closed_loop.render(
+        loop, out, make_plots=make_plots, board=closed_loop.board_of(entries)
+    )
     md += loop_md
     sections += loop_sections
     res.written += loop_files

@@ -6,11 +6,14 @@ episode per controller — so a reader sees whether the two orders agree instead
 The records are validated by `dynfm.control.records` (against the control protocols and dataset
 manifests of this checkout); a refused record is listed with its reason and never drawn. The
 tables, the plots and the correlation are `dynfm.control.report`'s, so ``dynfm control report``
-and the board cannot disagree.
+and the board cannot disagree. The column "open-loop MSE (leaderboard)" is read from this build's
+own open-loop entries (`board_of`), the protocol each control protocol names as its open-loop board,
+never from the value a control record stamped when it ran.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,17 +43,33 @@ def collect(results_dir: str | Path) -> ClosedLoop:
     return ClosedLoop(*validate_control_folder(results_dir))
 
 
+def board_of(entries: Iterable[tables.Entry]) -> dict[tuple[str, str, str, float], float]:
+    """The open-loop board's medians as `dynfm.control.report.OpenLoopBoard`: the cells the board shows."""
+    return {
+        report.board_key(e.protocol, e.model, e.dataset, None, e.fraction): e.median
+        for e in entries
+        if e.median is not None and e.train_dataset is None
+    }
+
+
 def render(
-    found: ClosedLoop, out: Path, *, make_plots: bool = True
+    found: ClosedLoop,
+    out: Path,
+    *,
+    make_plots: bool = True,
+    board: report.OpenLoopBoard | None = None,
 ) -> tuple[list[str], list[html_mod.Section], list[Path]]:
-    """Markdown lines, HTML sections and the files written (``out/control/<protocol>/*.png``)."""
+    """Markdown lines, HTML sections and the files written (``out/control/<protocol>/*.png``).
+
+    ``board``: the open-loop medians the column "open-loop MSE (leaderboard)" shows (`board_of` of the
+    build's entries; None: an empty board, so no cell shows a value stamped at run time)."""
     md: list[str] = []
     sections: list[html_mod.Section] = []
     written: list[Path] = []
     for proto in found.protocols:
         recs = report.rows(found.records, proto)
         title = f"Closed loop: protocol `{proto}`"
-        body = report.table(recs)
+        body = report.table(recs, board=board if board is not None else {})
         md += [f"## {title}", "", report.intro(recs), "", tables.md_table(report.HEADER, body), "",
                report.correlation_line(recs), ""]
         sec = html_mod.Section(title=f"Closed loop: protocol {proto}", intro=report.intro(recs))
