@@ -233,11 +233,12 @@ def test_front_page_block_is_generated_between_the_markers(tmp_path: Path) -> No
     head = block.split("\n")
     assert head[0] == "**Protocol `quick`**" and "1 runs on cpu X." in block
     table = [ln for ln in head if ln.startswith("| `")]
-    assert table[0].startswith("| `fm-ft-control` | fine-tuned |  |  | 5 [4, 20] |")  # ranked first, HW only
+    assert "| cartpole-fixed-zero 2 % | cartpole-fixed-zero 10 % | cartpole-fixed-zero 100 % |" in block
+    assert table[0].startswith("| `fm-ft-control` | fine-tuned |  |  |  | 5 [4, 20] |")  # ranked first, HW only
     ft = next(ln for ln in table if ln.startswith("| `fm-ft-r1` "))
-    assert ft.startswith("| `fm-ft-r1` | fine-tuned | 10 [9, 12] | 1 [0.9, 1.2] |")  # 2 % and 100 %
+    assert ft.startswith("| `fm-ft-r1` | fine-tuned | 10 [9, 12] | 3 [2.7, 3.6] | 1 [0.9, 1.2] |")  # every fraction
     pre = next(ln for ln in table if ln.startswith("| `fm-pre-r1` "))
-    assert pre.count("15 [15, 15]") == 2  # a zero-shot score stands under both fractions
+    assert pre.count("15 [15, 15]") == 3  # a zero-shot score stands under every fraction
     assert table[-1].startswith("| `oracle` | reference")  # references after the ranked models
     assert "| X1 |" in block and "**holds**" in block
     # one claims table, the first recipe's: the second recipe and the paper's baselines have no results

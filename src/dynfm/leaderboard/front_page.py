@@ -7,8 +7,9 @@ committed results. Everything else in the README stays hand-written.
 The headline is one protocol — the most complete one with results (``paper``, then
 ``quick-steps`` once the second recipe's ``fm-ft`` has results there, then ``quick``, then
 ``smoke``): per model, the median MSE and the [min, max] range over repeats on each of the
-paper's four datasets at the smallest and the largest trained fraction (2 % and 100 % in the
-paper's protocols). A zero-shot model has one score per dataset, shown under both fractions.
+paper's four datasets at every trained fraction (2 %, 10 % and 100 % in the paper's protocols: the
+middle one is where several of the findings turn). A zero-shot model has one score per dataset,
+shown under every fraction.
 Under it, one claims table per recipe and set of baselines that has results in that protocol
 (`dynfm.leaderboard.claims.shown`).
 """
@@ -63,7 +64,7 @@ def _cell(e: Entry | None) -> str:
 
 
 def headline_table(entries: list[Entry], standings: list[Standing], protocol: str) -> str:
-    """Models (in overall-ranking order, references last) × (dataset, smallest / largest fraction)."""
+    """Models (in overall-ranking order, references last) × (dataset, every trained fraction)."""
     mine = [e for e in entries if e.protocol == protocol and _base(e.dataset) in PAPER_DATASETS]
     datasets = sorted({e.dataset for e in mine}, key=lambda d: PAPER_DATASETS.index(_base(d)))
     order = [s.model for s in standings if s.protocol == protocol]
@@ -71,7 +72,7 @@ def headline_table(entries: list[Entry], standings: list[Standing], protocol: st
     head, cols = ["model", "kind"], []
     for ds in datasets:
         fr = sorted({e.fraction for e in mine if e.dataset == ds and e.fraction > 0})
-        for f in sorted({fr[0], fr[-1]}) if fr else [0.0]:
+        for f in fr or [0.0]:
             head.append(f"{_base(ds)} {pct(f)}")
             cols.append((ds, f))
     rows = []
