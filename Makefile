@@ -4,7 +4,8 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.installed
-export DYNFM_MIRROR ?= $(abspath ../shared/mirror)
+# The upstream mirror beside the checkout, if there is one (README "Set-up"; a missing folder would be an error).
+export DYNFM_MIRROR ?= $(wildcard $(abspath ../shared/mirror))
 
 .PHONY: install demo test lint bench clean chromium publish
 

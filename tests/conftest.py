@@ -20,7 +20,8 @@ DEFAULT_MIRROR = REPO.parent / "shared" / "mirror"
 def dynfm_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
     home = Path(os.environ.get("DYNFM_TEST_HOME") or tmp_path_factory.mktemp("dynfm-home"))
     os.environ["DYNFM_HOME"] = str(home)
-    os.environ.setdefault("DYNFM_MIRROR", str(DEFAULT_MIRROR))
+    if DEFAULT_MIRROR.is_dir():  # a DYNFM_MIRROR naming no folder is an error, so set only a real one
+        os.environ.setdefault("DYNFM_MIRROR", str(DEFAULT_MIRROR))
     return home
 
 

@@ -179,3 +179,30 @@ def test_a_changed_key_rebuilds_and_a_published_manifest_is_served_without_one(
     (folder / BUILD_KEY).write_text(json.dumps(key))
     assert build_dataset(spec, preset="small", progress=False).sha256 == built.sha256
     assert "stale (changed: code)" in capsys.readouterr().err
+
+
+def test_a_damaged_file_is_named_with_its_repair_and_rebuilt_by_build(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """4 KB flipped in a training file: `load_dataset` refuses it naming `datasets build`, which repairs it."""
+    from dynfm.cli import main as cli
+    from dynfm.data import api, cache
+    from dynfm.data.trajectory import DataError
+
+    monkeypatch.setenv("DYNFM_HOME", str(tmp_path / "home"))
+    spec = "cartpole-fixed-zero"
+    built = build_dataset(spec, preset="small", progress=False)
+    folder = cache.dataset_dir(spec, "v1", "small")
+    victim = folder / next(f["path"] for f in built.data["files"] if f["split"] == "train")
+    good = victim.read_bytes()
+    blob = bytearray(good)
+    blob[100:4196] = bytes(b ^ 0xFF for b in blob[100:4196])
+    victim.write_bytes(bytes(blob))
+    with pytest.raises(DataError, match=r"differs from the manifest.*repair with `dynfm datasets build "
+                                        r"cartpole-fixed-zero@v1 --preset small`"):
+        api.load_dataset(spec, preset="small", progress=False)
+    capsys.readouterr()
+    assert cli(["datasets", "build", "cartpole-fixed-zero@v1", "--preset", "small", "--quiet"]) == 0
+    assert "rebuilding cartpole-fixed-zero@v1+small" in capsys.readouterr().err
+    assert victim.read_bytes() == good
+    assert api.load_dataset(spec, preset="small", progress=False).x.shape[0] > 0

@@ -54,6 +54,10 @@ def test_demo_leaderboard_step_leaves_a_fresh_clone_untouched(fresh: Path, tmp_p
     assert run.returncode == 0, run.stdout + run.stderr
     assert _git(fresh, "status", "--porcelain") == ""
     assert (fresh / "runs" / "demo" / "leaderboard" / "index.html").exists()
+    # the demo ends by saying where the installed command is: .venv/bin is not on a shell's PATH
+    last = run.stdout.strip().splitlines()[-2:]
+    assert f"{Path(sys.executable).parent / 'dynfm'} --help" in last[0], run.stdout
+    assert "source " in last[1] and "activate" in last[1], run.stdout
     # the committed board is what the committed results give (index.html embeds PNGs: not compared)
     assert "differ" not in run.stdout or "index.html" in run.stdout.split("differ")[0], run.stdout
     for name in ("README.md", "leaderboard.csv"):

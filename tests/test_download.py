@@ -225,3 +225,20 @@ def test_404_and_bad_inputs(range_server: str, tmp_path: Path) -> None:
         fetch("https://" + IP02, "xyz", cache_dir=tmp_path)
     with pytest.raises(DataError, match="leave"):
         download.url_to_relpath("https://host/a/%2e%2e/b")
+
+
+def test_missing_mirror_folder_is_an_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A typo in DYNFM_MIRROR is refused, not silently replaced by a download."""
+    monkeypatch.setenv("DYNFM_MIRROR", str(tmp_path / "no-such-mirror"))
+    with pytest.raises(DataError, match=r"no-such-mirror: no such folder \(from \$DYNFM_MIRROR\)"):
+        fetch("https://" + IP02, "a" * 64, cache_dir=tmp_path / "c")
+    assert not (tmp_path / "c").exists()  # nothing was fetched
+
+
+def test_failed_download_names_the_mirror(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A download that cannot reach its host says how to work offline, and where the file would go."""
+    monkeypatch.delenv("DYNFM_MIRROR", raising=False)
+    with pytest.raises(DataError) as exc:  # port 9 on loopback: connection refused, no network needed
+        fetch("http://127.0.0.1:9/a/b.csv", "a" * 64, cache_dir=tmp_path, retries=0)
+    assert "failed after 1 attempts" in str(exc.value)
+    assert "DYNFM_MIRROR" in str(exc.value) and "<mirror>/127.0.0.1:9/a/b.csv" in str(exc.value)

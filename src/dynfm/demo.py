@@ -99,6 +99,23 @@ def step_leaderboard(out: Path | None = None) -> list[str]:
     return differ
 
 
+def how_to_run() -> str:
+    """Where the tools are: `make demo` installs into ``.venv``, which is not on a shell's PATH.
+
+    Without this line every README command after the demo would fail with "command not found"."""
+    bindir = Path(sys.executable).parent
+    dynfm = bindir / "dynfm"
+    if not dynfm.exists():  # run from a source tree without an install (PYTHONPATH=src)
+        return ("== next: install dynfm (`make install`, or `pip install -e .`) to get the `dynfm` command; "
+                "`dynfm --help` lists every command")
+    activate = bindir / "activate"
+    lines = [f"== next: the dynfm command is {_rel(dynfm)} (not on PATH): run `{_rel(dynfm)} --help`"]
+    if activate.exists():
+        lines.append(f"   or `source {_rel(activate)}` once per shell, then `dynfm …` and `python -c 'import dynfm'` "
+                     "work as the README writes them")
+    return "\n".join(lines)
+
+
 def _rel(p: Path) -> str:
     try:
         return str(p.relative_to(REPO))
@@ -115,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, fn in steps.items():
         if args.only in (None, name):
             fn()
+    print(how_to_run())
     return 0
 
 

@@ -292,9 +292,18 @@ def build_dataset(
     out = cache.dataset_dir(d.id, d.version, preset)
     if not force:
         current = cached_manifest(d, preset, cfg)
-        if current is not None:
+        # A build is reused only if its files still hash to its manifest: a damaged file (a bad
+        # disk, an edited Parquet file) is rebuilt here, which is what `DataError` tells a reader to run.
+        damaged = current.verify() if current is not None else []
+        if current is not None and not damaged:
             return current
-        if (out / MANIFEST).exists():
+        if damaged:
+            print(
+                f"dynfm: rebuilding {d.spec}{'+' + preset if preset else ''} in {out}: {len(damaged)} problem(s) "
+                f"with the cached files, e.g. {damaged[0]}",
+                file=sys.stderr,
+            )
+        elif (out / MANIFEST).exists():
             print(
                 f"dynfm: rebuilding {d.spec}{'+' + preset if preset else ''} in {out}: the cached build is stale "
                 f"({stale_reason(read_key(out), build_key(cfg))})",

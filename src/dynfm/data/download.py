@@ -12,8 +12,10 @@
    renamed into place (`dynfm.fileio.replace_synced`: fsync, ``os.replace``, atomic on one
    filesystem). A download with the wrong hash is deleted and reported with both hashes.
 
-Offline with no usable mirror the error says how to set one. Only the standard library is
-used (``urllib``), so fetching needs no extra dependency.
+Offline with no usable mirror, and after a download that fails, the error says how to set one.
+A local mirror that is not a folder is an error (a typo in ``$DYNFM_MIRROR`` would otherwise
+send every fetch to the network). Only the standard library is used (``urllib``), so fetching
+needs no extra dependency.
 """
 
 from __future__ import annotations
@@ -97,7 +99,13 @@ def fetch(
         if m.startswith(("http://", "https://")):
             mirror_url = m.rstrip("/") + "/" + urllib.parse.quote(rel.as_posix())
         else:
-            local = Path(m).expanduser() / rel
+            root = Path(m).expanduser()
+            if not root.is_dir():
+                raise DataError(
+                    f"mirror {m}: no such folder (from {_mirror_origin(mirror)}); point {MIRROR_ENV} (or --mirror) at "
+                    "a folder laid out as <mirror>/<host>/<path>, or unset it to download from upstream"
+                )
+            local = root / rel
             if local.is_file():
                 actual = sha256_file(local)
                 if actual != expected:
@@ -128,7 +136,10 @@ def fetch(
     with _lock(part):
         if dest.is_file() and sha256_file(dest) == expected:  # another process finished it
             return dest
-        _download(source, part, retries=retries, timeout=timeout, progress=progress)
+        try:
+            _download(source, part, retries=retries, timeout=timeout, progress=progress)
+        except DataError as exc:
+            raise DataError(f"{exc}. {_mirror_hint(url, mirror)}") from exc
         actual = sha256_file(part)
         if actual != expected:
             part.unlink(missing_ok=True)
@@ -184,6 +195,22 @@ def _download(
         f"download: {url}: failed after {retries + 1} attempts ({last_error}); the partial file {part} "
         "is kept and a rerun resumes it"
     )
+
+
+def _mirror_origin(mirror: Path | str) -> str:
+    """Where the mirror setting came from, for an error message."""
+    return f"${MIRROR_ENV}" if os.environ.get(MIRROR_ENV) == str(mirror) else "--mirror"
+
+
+def _mirror_hint(url: str, mirror: Path | str | None) -> str:
+    """What to do when a download fails: where a mirror would have to hold the file."""
+    rel = url_to_relpath(url).as_posix()
+    if mirror is None:
+        return (
+            f"Without network, set {MIRROR_ENV}=/path/to/mirror (or pass --mirror DIR), a folder laid out by URL "
+            f"that holds this file as <mirror>/{rel}"
+        )
+    return f"The mirror {mirror} ({MIRROR_ENV} or --mirror) does not hold it either: expected <mirror>/{rel}"
 
 
 def _total_from_content_range(value: str | None) -> int | None:

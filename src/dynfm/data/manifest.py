@@ -118,6 +118,11 @@ class Manifest:
         return entry[repeat]
 
     # -------------------------------------------------------------- checks
+    def repair_hint(self) -> str:
+        """The command that rebuilds this dataset's damaged or missing files (`build_dataset` checks them)."""
+        preset = self.data.get("preset")
+        return f"repair with `dynfm datasets build {self.spec}{f' --preset {preset}' if preset else ''}`"
+
     def verify_file(self, entry: dict[str, Any]) -> Path:
         """Check one file's size and sha256 against the manifest before it is used."""
         where = f"{self.path}"
@@ -125,13 +130,18 @@ class Manifest:
         if entry["path"] in self._checked:
             return full
         if not full.exists():
-            raise DataError(f"{full}: listed in {where} but missing")
+            raise DataError(f"{full}: listed in {where} but missing; {self.repair_hint()}")
         size = full.stat().st_size
         if size != entry["bytes"]:
-            raise DataError(f"{full}: size {size} bytes differs from the manifest's {entry['bytes']} (truncated?)")
+            raise DataError(
+                f"{full}: size {size} bytes differs from the manifest's {entry['bytes']} (truncated?); "
+                f"{self.repair_hint()}"
+            )
         digest = sha256_file(full)
         if digest != entry["sha256"]:
-            raise DataError(f"{full}: sha256 {digest} differs from the manifest's {entry['sha256']}; not used")
+            raise DataError(
+                f"{full}: sha256 {digest} differs from the manifest's {entry['sha256']}; not used; {self.repair_hint()}"
+            )
         self._checked.add(entry["path"])
         return full
 
