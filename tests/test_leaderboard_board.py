@@ -315,3 +315,46 @@ def test_budget_caption_says_no_training_for_a_training_free_model() -> None:
     table = front_page.budget_table(es, {"ft-budget": p}, "ft-budget", None)
     assert "| `extrapolate` (ft-budget: no training) | training-free |" in table
     assert "| `fnn` (ft-budget: its defaults) |" in table
+
+
+# ----------------------------------------------------------------------------- the order of the board
+def test_the_board_opens_on_the_headline_with_contents_and_the_superseded_protocols_last(tmp_path: Path) -> None:
+    """The committed results: quick-steps first, quick / ip02-fewshot / ft-budget marked and last, no
+    claims table for smoke, a contents list on both pages that links every protocol."""
+    build_leaderboard(REPO / "leaderboard" / "results", tmp_path / "lb", make_plots=False)
+    readme = (tmp_path / "lb" / "README.md").read_text()
+    order = re.findall(r"^## Protocol `([^`]+)`", readme, flags=re.M)
+    headline = front_page.headline_protocol(build_leaderboard(REPO / "leaderboard" / "results", tmp_path / "lb2",
+                                                              make_plots=False).entries)
+    assert order[0] == headline == "quick-steps"
+    superseded = [p for p in order if p in lb_cli.SUPERSEDED]
+    assert superseded and order[-len(superseded):] == superseded, order
+    for p in superseded:
+        heading = next(h for h in readme.splitlines() if h.startswith(f"## Protocol `{p}`"))
+        assert f"(superseded by {lb_cli.SUPERSEDED[p]})" in heading
+    smoke = readme.split("## Protocol `smoke`", 1)[1].split("\n## ", 1)[0]
+    assert "Claims of the paper" not in smoke
+    contents = readme.split("Contents:", 1)[1].split("\n## ", 1)[0]
+    anchors = re.findall(r"\]\(#([^)]+)\)", contents)
+    headings = [lb_cli.gh_anchor(h[3:]) for h in readme.splitlines() if h.startswith("## ")]
+    assert len(anchors) >= len(order) and set(anchors) <= set(headings)
+    page = (tmp_path / "lb" / "index.html").read_text()
+    nav = page.split('<nav class="toc">', 1)[1].split("</nav>", 1)[0]
+    ids = re.findall(r'<h2 id="([^"]+)">', page)
+    assert set(re.findall(r'href="#([^"]+)"', nav)) == set(ids)
+    first = re.search(r'<h2 id="[^"]+">([^<]+)</h2>', page)
+    assert first and first.group(1).startswith(f"Protocol {headline} (headline)")
+
+
+def test_plot_mse_range_defaults_to_the_headline_and_runs_outside_the_checkout(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    monkeypatch.chdir(tmp_path)  # no leaderboard/results here: the checkout's committed results are used
+    assert main(["plot", "mse-range", "--dataset", "cartpole-fixed-zero", "--out", "f.png"]) == 0
+    assert "of protocol quick-steps" in capsys.readouterr().out
+    assert (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+    mine = tmp_path / "mine"
+    shutil.copytree(REPO / "leaderboard" / "results" / "lr", mine / "lr")
+    assert main(["plot", "mse-range", "--dataset", "cartpole-hw", "--results-dir", str(mine),
+                 "--protocol", "quick", "--out", "g.png"]) == 0
+    assert (tmp_path / "g.png").exists()

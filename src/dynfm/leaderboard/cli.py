@@ -44,7 +44,14 @@ from dynfm.leaderboard import plots as plots_mod
 from dynfm.leaderboard import stats as stats_mod
 from dynfm.leaderboard.validate import Report, find_submissions, validate_folder
 
-PROTOCOL_ORDER = ("paper", "quick", "ip02-fewshot", "ft-budget", "transfer-cartpole-sim", "smoke")
+# The board's order: the headline first (`front_page.headline_protocol`), then the current protocols,
+# then the first recipe's wall-clock protocols, superseded by the step-budget ones (marked, last).
+PROTOCOL_ORDER = (
+    "paper", "quick-steps", "ip02-fewshot-steps", "transfer-cartpole-sim", "smoke", "quick", "ip02-fewshot", "ft-budget"
+)
+SUPERSEDED = {"quick": "quick-steps", "ip02-fewshot": "ip02-fewshot-steps", "ft-budget": "quick-steps"}
+# CI's small presets: a check that every model runs end to end, no evidence for or against the paper
+NO_CLAIMS = ("smoke",)
 DEFAULT_RESULTS = "leaderboard/results"
 DEFAULT_OUT = "leaderboard"
 REPO = Path(__file__).resolve().parents[3]  # the checkout, when dynfm runs from one
@@ -94,8 +101,39 @@ class BuildResult:
         return s
 
 
-def _proto_order(names: set[str]) -> list[str]:
-    return sorted(names, key=lambda n: (PROTOCOL_ORDER.index(n) if n in PROTOCOL_ORDER else 99, n))
+def protocol_rank(name: str, headline: str | None = None) -> tuple[bool, bool, int, str]:
+    """Sort key of a protocol on the board and in ``dynfm plot``: the headline, the current protocols
+    (a protocol of one's own among them), the superseded ones last."""
+    known = PROTOCOL_ORDER.index(name) if name in PROTOCOL_ORDER else PROTOCOL_ORDER.index("smoke")
+    return (name != headline, name in SUPERSEDED, known, name)
+
+
+def _proto_order(names: set[str], headline: str | None = None) -> list[str]:
+    return sorted(names, key=lambda n: protocol_rank(n, headline))
+
+
+def gh_anchor(heading: str) -> str:
+    """The anchor GitHub gives a Markdown heading: lower case, punctuation dropped, spaces to hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def _skipped_line(skipped: list[tuple[str, str]]) -> str:
+    """One line for every plot not drawn, grouped by reason (recordings store no example window, so a
+    board of the committed results skips a dozen trajectory plots: one fact, not a dozen warnings)."""
+    reasons: dict[str, list[str]] = {}
+    for where, why in skipped:
+        generic = re.sub(r"^no stored example window for \S+", "no stored example window", why)
+        reasons.setdefault(generic, []).append(where)
+    parts = [f"{len(w)} for {why} ({', '.join(w[:3])}{', …' if len(w) > 3 else ''})" for why, w in reasons.items()]
+    return f"dynfm leaderboard build: {len(skipped)} plot(s) skipped: " + "; ".join(parts)
+
+
+def _superseded_note(proto: str) -> str:
+    return (
+        f"_Superseded by `{SUPERSEDED[proto]}`: the first recipe's protocol with wall-clock training budgets "
+        "(its scores depend on the machine's speed and load), kept for the record; the claims and rankings that "
+        f"count are `{SUPERSEDED[proto]}`'s above._"
+    )
 
 
 def _state_names(dataset_key: str) -> list[str] | None:
@@ -150,7 +188,12 @@ def _source(results_dir: Path, out: Path) -> tuple[str, bool]:
     except ValueError:  # another drive (Windows)
         rel = "../.."
     if rel.startswith("../.."):
-        return results_dir.resolve().name + "/", False
+        # too far to link: named as a reader can find it (in the checkout, or by its own name),
+        # never by the machine's absolute path
+        full = results_dir.resolve()
+        if full.is_relative_to(REPO.resolve()):
+            return full.relative_to(REPO.resolve()).as_posix() + "/", False
+        return "…/" + full.name + "/", False
     return rel.rstrip("/") + "/", True
 
 
@@ -247,8 +290,10 @@ def build_leaderboard(
         runs = runs[runs["protocol"].isin(protocols)]
     entries = tables.aggregate(runs, kinds)
     if not entries and (res.refused or res.partial):
-        res.nothing_written = (
-            "every results folder or protocol cell was refused; an empty board would replace the published one"
+        committed = out.resolve() == (REPO / DEFAULT_OUT).resolve()
+        res.nothing_written = "every results folder or protocol cell was refused; " + (
+            "an empty board would replace the published one" if committed
+            else f"nothing to rank, so nothing was written to {out}"
         )
         return res
     out.mkdir(parents=True, exist_ok=True)
@@ -260,7 +305,8 @@ def build_leaderboard(
         (m.protocol, m.model): m
         for m in stats_mod.compute([rec for rec in all_records if not protocols or rec["protocol"] in protocols], kinds)
     }
-    proto_names = _proto_order({e.protocol for e in entries})
+    headline = front_page.headline_protocol(entries)
+    proto_names = _proto_order({e.protocol for e in entries}, headline)
     source, linked = _source(Path(results_dir), link_base)
 
     md = [
@@ -275,14 +321,22 @@ def build_leaderboard(
         READING,
         "",
     ]
+    toc_at = len(md)  # the contents list goes here, once every heading is known
+    skipped: list[tuple[str, str]] = []  # (where, why) of each plot not drawn: one line at the end
+    toc: list[str] = []
     sections: list[html_mod.Section] = []
     plots_dir = out / "plots"
     for proto in proto_names:
         p_obj = next((r.protocols[proto] for r in res.used if proto in r.protocols), None)
         repeats = p_obj.repeats if p_obj else None
         desc = f" — {p_obj.description}" if p_obj and p_obj.description else ""
-        ptitle = f"Protocol `{proto}`{desc}"
+        mark = (" (headline)" if proto == headline
+                else f" (superseded by {SUPERSEDED[proto]})" if proto in SUPERSEDED else "")
+        ptitle = f"Protocol `{proto}`{mark}{desc}"
         md += [f"## {ptitle}", ""]
+        toc.append(f"- [`{proto}`{mark}](#{gh_anchor(ptitle)})")
+        if proto in SUPERSEDED:
+            md += [_superseded_note(proto), ""]
         if p_obj:
             md += [
                 f"c = {p_obj.c}, m = {p_obj.m}, fractions {', '.join(tables.pct(f) for f in p_obj.fractions)} "
@@ -314,7 +368,8 @@ def build_leaderboard(
         md += ["### Overall ranking", "", tables.md_table(head, body) if body else "_no ranked models_", ""]
         if body:
             md += [f"_{stats_mod.NOTE}_", ""]
-        sec = html_mod.Section(title=f"Protocol {proto}{desc}")
+        sec = html_mod.Section(title=f"Protocol {proto}{mark}{desc}", intro=_superseded_note(proto)
+                               if proto in SUPERSEDED else "", toc=f"{proto}{mark}")
         sec.tables.append(("Overall ranking", html_mod.Table(head, body, vals, css_id=f"overall-{proto}")))
         if body:
             sec.tables.append(("", stats_mod.NOTE))
@@ -322,7 +377,7 @@ def build_leaderboard(
         # the paper's claims are about models trained and tested on one dataset: transfer columns stay out;
         # one table per recipe and set of baselines with results here (none: no claims table)
         own = [e for e in entries if e.train_dataset is None]
-        for roles in claims_mod.shown(own, proto):
+        for roles in [] if proto in NO_CLAIMS else claims_mod.shown(own, proto):
             cl = claims_mod.evaluate(own, proto, roles)
             chead = ["", "finding (docs/paper.md)", "test", "verdict", "evidence"]
             cbody = [[c.id, c.finding, c.test, c.verdict, c.evidence] for c in cl]
@@ -350,7 +405,7 @@ def build_leaderboard(
             fr_head, wide, detail = tables.dataset_tables(entries, proto, ds)
             absent = tables.absent_models(entries, proto, ds)
             dtitle = _dataset_title(entries, proto, ds)
-            dsec = html_mod.Section(title=f"{dtitle} ({proto})")
+            dsec = html_mod.Section(title=f"{dtitle} ({proto})", toc=dtitle, level=2)
             whead = ["model", "kind", *fr_head]
             what = (
                 "Median MSE [min, max] over repeats (fractions of the training dataset's pool):"
@@ -433,21 +488,25 @@ def build_leaderboard(
                         )
                     )
                 except ValueError as exc:
-                    print(f"dynfm leaderboard build: {ds} ({proto}): a plot was skipped: {exc}", file=sys.stderr)
+                    skipped.append((f"{ds} ({proto})", str(exc)))
                 res.written += [p for _, p in figs]
                 dsec.images = figs
                 md += [f"![{cap}](plots/{p.relative_to(plots_dir).as_posix()})" for cap, p in figs] + [""]
             sections.append(dsec)
 
+    if skipped:
+        print(_skipped_line(skipped), file=sys.stderr)
     loop_md, loop_sections, loop_files = closed_loop.render(
         loop, out, make_plots=make_plots, board=closed_loop.board_of(entries)
     )
+    toc += [f"- [{h[3:]}](#{gh_anchor(h[3:])})" for h in loop_md if h.startswith("## ")]
     md += loop_md
     sections += loop_sections
     res.written += loop_files
 
     ex = res.exclusions(results_dir)
     if ex:
+        toc.append("- [Left out](#left-out)")
         md += [
             "## Left out",
             "",
@@ -465,6 +524,8 @@ def build_leaderboard(
         )
     if not proto_names:
         md += ["_No valid results yet._", ""]
+    if len(toc) > 1:
+        md[toc_at:toc_at] = ["Contents:", "", *toc, ""]
     md += [f"_Built with dynfm {__version__}._", ""]
     res.written.append(_write_atomic(out / "README.md", "\n".join(md)))
     csv_path = out / "leaderboard.csv"

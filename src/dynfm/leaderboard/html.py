@@ -32,6 +32,7 @@ th.desc::after{content:" \\25BC"}tr:nth-child(even) td{background:#fafafa}
 .figs{display:flex;flex-wrap:wrap;gap:12px}.figs figure{margin:0}.figs img{max-width:100%;border:1px solid #eee}
 .muted{color:#666}code{background:#f4f4f4;padding:0 3px}.note{max-width:60em;font-size:12px}
 table[id^=claims] td{white-space:normal;min-width:6em;max-width:34em}
+.toc ul{margin:.2em 0;padding-left:1.4em}.toc li{margin:.1em 0}.toc>ul>li>ul{font-size:12px}
 """
 
 SCRIPT = """
@@ -74,6 +75,8 @@ class Section:
     intro: str = ""
     tables: list[tuple[str, Table | str]] = field(default_factory=list)
     images: list[tuple[str, Path]] = field(default_factory=list)
+    toc: str = ""  # its line in the page's contents (default: the title)
+    level: int = 1  # 1: a protocol or closed-loop section; 2: a dataset under the section before it
 
 
 _CODE = re.compile(r"`([^`]+)`")
@@ -124,13 +127,49 @@ def render_table(t: Table) -> str:
     return "\n".join(out)
 
 
+def _anchors(sections: list[Section]) -> list[str]:
+    """One unique ``id`` per section (its title, slugged; ``-2``, ``-3`` for a repeated one)."""
+    seen: dict[str, int] = {}
+    out = []
+    for s in sections:
+        base = re.sub(r"[^a-z0-9]+", "-", s.title.lower()).strip("-")[:60].strip("-") or "section"
+        seen[base] = seen.get(base, 0) + 1
+        out.append(base if seen[base] == 1 else f"{base}-{seen[base]}")
+    return out
+
+
+def _contents(sections: list[Section], ids: list[str]) -> str:
+    """The table of contents: a 4 MB page is read by jumping, its dataset sections under their protocol."""
+    e = html.escape
+    out = ['<nav class="toc"><h2>Contents</h2><ul>']
+    open_sub = False
+    for s, anchor in zip(sections, ids, strict=True):
+        link = f'<a href="#{e(anchor)}">{e(s.toc or s.title)}</a>'
+        if s.level > 1:
+            out.append(("<ul>" if not open_sub else "") + f"<li>{link}</li>")
+            open_sub = True
+            continue
+        if open_sub:
+            out.append("</ul></li>")
+            open_sub = False
+        elif len(out) > 1:
+            out.append("</li>")
+        out.append(f"<li>{link}")
+    out.append("</ul></li>" if open_sub else "</li>")
+    out.append("</ul></nav>")
+    return "".join(out)
+
+
 def render_page(title: str, intro: str, sections: list[Section], footer: str = "") -> str:
     """The whole page as one string (written by the caller atomically); ``intro`` and ``footer`` are
     inline Markdown (`inline_md`)."""
     e = html.escape
     body = [f"<h1>{e(title)}</h1>", f'<p class="muted">{inline_md(intro)}</p>' if intro else ""]
-    for s in sections:
-        body.append(f"<h2>{e(s.title)}</h2>")
+    ids = _anchors(sections)
+    if len(sections) > 1:
+        body.append(_contents(sections, ids))
+    for s, anchor in zip(sections, ids, strict=True):
+        body.append(f'<h2 id="{e(anchor)}">{e(s.title)}</h2>')
         if s.intro:
             body.append(f"<p>{inline_md(s.intro)}</p>")
         for caption, t in s.tables:

@@ -15,8 +15,8 @@ import pandas as pd
 from dynfm.harness import load_results
 from dynfm.harness.results_file import RESULTS_FILE
 from dynfm.harness.submission import FILENAME, SubmissionError, load_submission
-from dynfm.leaderboard import plots, tables
-from dynfm.leaderboard.cli import PROTOCOL_ORDER
+from dynfm.leaderboard import front_page, plots, tables
+from dynfm.leaderboard.cli import DEFAULT_RESULTS, REPO, protocol_rank
 from dynfm.leaderboard.validate import find_submissions
 
 
@@ -39,12 +39,21 @@ def load_runs(dirs: list[str | Path]) -> tuple[pd.DataFrame, dict[str, tuple[str
     return (pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()), kinds
 
 
-def _order(protocol: str) -> int:
-    return PROTOCOL_ORDER.index(protocol) if protocol in PROTOCOL_ORDER else len(PROTOCOL_ORDER)
+def default_results() -> list[Path]:
+    """The committed results: ``leaderboard/results`` here, else the checkout's that dynfm runs from.
+
+    So that ``dynfm plot mse-range --dataset X`` works from any folder, as the README shows it."""
+    for cand in (Path(DEFAULT_RESULTS), REPO / DEFAULT_RESULTS):
+        if cand.is_dir():
+            return [cand]
+    raise FileNotFoundError(
+        f"{DEFAULT_RESULTS}: no such folder here, and dynfm does not run from a checkout that has one; "
+        "pass --results-dir DIR (a results folder, or a folder of them)"
+    )
 
 
 def cmd_mse_range(args: argparse.Namespace) -> int:
-    runs, kinds = load_runs(args.results)
+    runs, kinds = load_runs(args.results or default_results())
     entries = tables.aggregate(runs, kinds)
     wanted = args.dataset
     keys = sorted({(e.protocol, e.dataset) for e in entries})
@@ -59,9 +68,10 @@ def cmd_mse_range(args: argparse.Namespace) -> int:
             f"no results for dataset {wanted!r}{' in protocol ' + args.protocol if args.protocol else ''}; have: {have}"
         )
     if len(match) > 1 and args.protocol is None:
-        # The most complete protocol (paper, quick, ...; a preset last), as the leaderboard orders them;
-        # the others are named so that a user can ask for one.
-        match.sort(key=lambda pd: (_order(pd[0]), "+" in pd[1], pd[1]))
+        # The headline protocol first, as the leaderboard orders them (superseded ones last, a preset
+        # after the full dataset); the others are named so that a user can ask for one.
+        headline = front_page.headline_protocol(entries)
+        match.sort(key=lambda pd: (protocol_rank(pd[0], headline), "+" in pd[1], pd[1]))
         others = ", ".join(f"{d} ({p})" for p, d in match[1:])
         print(f"{wanted}: plotting {match[0][1]} of protocol {match[0][0]} (also: {others}; pass --protocol)")
         match = match[:1]
@@ -81,13 +91,17 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--dataset", required=True, help="dataset id (e.g. cartpole-fixed-zero, or id@v1+small)")
     p.add_argument(
+        "--results-dir",
         "--results",
+        dest="results",
         nargs="+",
-        default=["leaderboard/results"],
-        help="results folders, or folders of them (default leaderboard/results)",
+        default=None,
+        metavar="DIR",
+        help=f"results folders, or folders of them (default {DEFAULT_RESULTS}, here or in dynfm's checkout)",
     )
     p.add_argument(
-        "--protocol", help="protocol name when the results hold several (default: the most complete, e.g. quick)"
+        "--protocol",
+        help="protocol name when the results hold several (default: the board's first, the headline, e.g. quick-steps)",
     )
     p.add_argument("--out", help="PNG path (default <dataset>-<protocol>-mse-range.png)")
     p.add_argument("--title")
