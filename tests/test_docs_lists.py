@@ -57,3 +57,16 @@ def test_the_readme_command_list_names_every_subcommand_and_protocol() -> None:
             )
     protocols = block.split("--protocol ", 1)[1].split()[0].split("|")
     assert set(builtin_protocols()) <= set(protocols), "README.md command list: bench run's protocols"
+
+
+def test_train_pretrain_help_names_every_transformer_preset(capsys) -> None:  # noqa: ANN001
+    import pytest
+
+    from dynfm.cli import main
+    from dynfm.networks.transformer import PRESETS
+
+    with pytest.raises(SystemExit):
+        main(["train", "pretrain", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    missing = [name for name in PRESETS if f"{name}," not in text and f"{name} " not in text]
+    assert not missing, f"`dynfm train pretrain --help`: --model does not name {missing}"

@@ -49,3 +49,12 @@ def test_timing_a_training_step_and_the_command(capsys) -> None:
     assert "protocol ip02-fewshot" in out and "fnn" in out
     assert main(["bench", "plan", "--model", "gpt"]) == 2
     assert "not built-in models" in capsys.readouterr().err
+
+
+def test_an_untimed_plan_prints_no_hours_and_a_control_protocol_names_its_command(capsys) -> None:
+    assert main(["bench", "plan", "--protocol", "ip02-fewshot", "--model", "lr", "fnn", "--no-timing"]) == 0
+    out = capsys.readouterr().out
+    assert "≈ 0.0 h" not in out and "training total: not timed (" in out and "optimizer steps in all" in out
+    assert main(["bench", "plan", "--protocol", "control-steps"]) == 2
+    err = capsys.readouterr().err
+    assert "is a closed-loop protocol" in err and "dynfm control run --model MODEL --protocol control-steps" in err

@@ -129,6 +129,13 @@ def render(protocol: Protocol, plans: list[ModelPlan], device: str) -> str:
         lines.append(
             f"{p.model:<16}{p.runs:>6}{p.fits:>6}{p.steps:>22,}{sps:>10}{'–' if hours is None else f'{hours:.1f}':>9}"
         )
+    if any(p.steps for p in plans) and all(p.seconds_per_step is None for p in plans):
+        # nothing was timed (--no-timing): a total of 0.0 h would read as a measurement
+        lines.append(
+            f"training total: not timed ({sum(p.steps for p in plans):,} optimizer steps in all; "
+            "run without --no-timing to time real steps on this device)"
+        )
+        return "\n".join(lines)
     lines.append(
         f"training total ≈ {total:.1f} h on {device} (steps × measured s/step; validation passes and the "
         "prediction of test windows come on top, early stopping only shortens it)"

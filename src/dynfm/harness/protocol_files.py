@@ -42,6 +42,13 @@ def find_protocol(name_or_path: str | os.PathLike) -> Path:
         if cand.exists():
             return cand
     known = ", ".join(builtin_protocols()) or "none"
+    for d in benchmark_dirs():
+        if (d / "control" / f"{name_or_path}.yaml").exists():  # a closed-loop protocol: another command runs it
+            raise FileNotFoundError(
+                f"protocol {str(name_or_path)!r} is a closed-loop protocol ({d / 'control'}): run it with "
+                f"`dynfm control run --model MODEL --protocol {name_or_path}`; docs/control.md gives what each "
+                f"controller costs. Open-loop protocols: {known}"
+            )
     raise FileNotFoundError(
         f"protocol {str(name_or_path)!r} not found in {', '.join(str(d) for d in benchmark_dirs())} "
         f"(give a profile name — {known} — or the path of your protocol file, e.g. --protocol my-rig.yaml)"

@@ -561,6 +561,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"validated {len(folders)} results folder(s) in {time.perf_counter() - t0:.1f} s against the published "
         f"manifests and protocols of this repository: {len(folders) - bad} valid, {bad} with problems"
     )
+VALIDATE_HELP = (
+    "Check results folders (each with submission.yaml and results.jsonl) before they are ranked: every record "
+    "against the protocols of benchmark/ (or the files given with --protocol) and the published dataset "
+    "manifests (datasets/<id>/vN/[presets/<preset>/]manifest.json), so nothing needs to be built. Every "
+    "problem is printed with the file, the line, the field and the fix; the exit code is 1 when any folder "
+    "has one. docs/submitting.md, section 4, lists what is refused."
+)
+
+
     return 1 if bad else 0
 
 
@@ -591,7 +600,7 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "validate",
         help="check results folders before they are ranked",
-        description=__doc__.split("\n\n")[0] + "\n\n" + (validate_folder.__doc__ or ""),
+        description=VALIDATE_HELP,
     )
     p.add_argument("dirs", nargs="+", metavar="DIR", help="leaderboard/results/<name> (or leaderboard/results)")
     p.add_argument("--protocol", nargs="+", metavar="FILE", help="protocol files not in benchmark/ (by path)")
@@ -615,7 +624,13 @@ def register(subparsers: Any) -> None:
         help=f"where README.md, index.html, leaderboard.csv, plots/ go (default: {DEFAULT_OUT}/ for "
         f"{DEFAULT_RESULTS}, else DIR-board beside --results-dir DIR; never the committed board)",
     )
-    b.add_argument("--protocol", nargs="+", help="only these protocols: names or files (default: all found)")
+    b.add_argument(
+        "--protocol",
+        nargs="+",
+        metavar="NAME|FILE",
+        help="only these protocols, by name (quick-steps) or protocol file; a file also lets the board validate "
+        "records of a protocol that is not in benchmark/ (default: every protocol found in the results)",
+    )
     b.add_argument("--no-plots", action="store_true")
     b.add_argument(
         "--links-as",

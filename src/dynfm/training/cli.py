@@ -99,7 +99,13 @@ def register(subparsers: Any) -> None:
         description="Pretrain fm-3.4m (or another preset) on a synthetic corpus, e.g. rkhs-pretrain.",
     )
     _common(pre)
-    pre.add_argument("--model", default="fm-3.4m", help="transformer preset: fm-3.4m or st-200k")
+    pre.add_argument(
+        "--model",
+        default="fm-3.4m",
+        help="transformer preset (dynfm.networks.transformer.PRESETS; a test keeps this list equal to it): "
+        "fm-3.4m, st-200k (the first recipe), fm-3.4m-r2, st-200k-r2, fm-3.4m-r2-fit, st-200k-r2-fit "
+        "(the second recipe's, docs/recipe.md); default fm-3.4m",
+    )
     pre.add_argument("--augment-scale", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--augment-shift", type=float, nargs=2, metavar=("LO", "HI"))
     pre.add_argument("--no-augment", action="store_true")
