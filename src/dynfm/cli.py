@@ -21,7 +21,11 @@ GROUPS: list[tuple[str, str, list[str]]] = [
     ("train", "pretrain and fine-tune the foundation transformer", ["dynfm.training.cli"]),
     ("bench", "benchmark protocols on a model", ["dynfm.harness.cli"]),
     ("control", "the closed-loop track: MPC and LQR on the cart-pole", ["dynfm.control.cli"]),
-    ("leaderboard", "validate submissions and build the leaderboard", ["dynfm.leaderboard.cli"]),
+    (
+        "leaderboard",
+        "validate submissions and build the leaderboard",
+        ["dynfm.leaderboard.cli", "dynfm.leaderboard.prose"],
+    ),
     (
         "plot",
         "MSE-range, trajectory and vector-field plots",
