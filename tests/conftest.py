@@ -3,17 +3,32 @@
 ``DYNFM_HOME`` points at a session temp folder (so tests never touch a user's cache, and
 datasets built by one test are reused by the next); ``DYNFM_MIRROR`` defaults to the repository's
 sibling ``shared/mirror`` (override with the environment variable).
+
+Every other cache a test run would write under ``~`` goes into one temporary folder too, set here
+at import, before any test module imports matplotlib or the Hugging Face libraries:
+``XDG_CACHE_HOME`` (matplotlib's font cache, Hugging Face's ``datasets`` cache, the ``dconf``
+cache Chromium's GTK writes in the browser test), with ``MPLCONFIGDIR`` and ``HF_HOME`` named
+explicitly because those libraries read them first. The folder is removed at the end of the run.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_MIRROR = REPO.parent / "shared" / "mirror"
+_CACHES = Path(tempfile.mkdtemp(prefix="dynfm-test-caches-"))
+for _var, _sub in (("XDG_CACHE_HOME", "xdg-cache"), ("MPLCONFIGDIR", "matplotlib"), ("HF_HOME", "huggingface")):
+    os.environ[_var] = str(_CACHES / _sub)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    shutil.rmtree(_CACHES, ignore_errors=True)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -114,3 +114,22 @@ def test_nan_model_fails_its_episodes_with_the_reason(tmp_path: Path) -> None:
     (rec,) = run_control(f"{model}:NaNModel", proto, results_dir=tmp_path / "r")
     assert rec["status"] == "ok" and rec["success_rate"] == 0.0 and rec["errored_episodes"] == 2
     assert all("NaN/inf for 32 of 32 candidates" in e["reason"] for e in rec["episodes"])
+
+
+def test_a_predict_of_the_wrong_shape_is_reported_as_a_predict_error(tmp_path: Path) -> None:
+    model = tmp_path / "wrongshape.py"
+    model.write_text(
+        "import numpy as np\n"
+        "class WrongShape:\n"
+        "    name = 'wrong-shape'\n"
+        "    kind = 'reference'\n"
+        "    zero_shot = True\n"
+        "    def fit(self, train, val, *, seed):\n"
+        "        pass\n"
+        "    def predict(self, x_ctx, u_ctx, u_future):\n"
+        "        return np.zeros((x_ctx.shape[0], 1, 2), np.float32)\n"
+    )
+    proto = load_control_protocol(tiny_protocol(tmp_path))
+    (rec,) = run_control(f"{model}:WrongShape", proto, results_dir=tmp_path / "r")
+    assert rec["status"] == "failed" and rec["error"].startswith("predict (open-loop test windows): "), rec["error"]
+    assert "shape" in rec["error"]

@@ -317,3 +317,18 @@ def test_submission_n_params_agrees_with_the_records(tmp_path: Path) -> None:
     summary, _ = run(tmp_path, "Good")
     assert "n_params: 5" in path.read_text()
     assert "field 'n_params' is 5 but the records count 2 parameters" in str(summary)  # ... and questioned
+
+
+def test_a_typo_in_ones_own_models_budget_is_an_error_naming_the_field(tmp_path: Path) -> None:
+    """`budgets: {good: {scael: 2}}` is refused as a built-in's typo is; the generic '*' entry is filtered."""
+    from dynfm.harness.protocol_files import load_protocol
+    from test_harness_toys import write_protocol
+
+    spec = resolve_model(f"{TOYS}:Good")
+    typo = load_protocol(write_protocol(tmp_path, "typo", budgets="{good: {scael: 2.0}}"))
+    with pytest.raises(ValueError, match=r"'budgets.good': .* takes no option\(s\) \['scael'\]; it takes \['scale'\]"):
+        spec.budget(typo, "good")
+    generic = load_protocol(write_protocol(tmp_path, "generic", budgets="{'*': {scael: 2.0, scale: 3.0}}"))
+    assert spec.budget(generic, "good") == {"scael": 2.0, "scale": 3.0}
+    assert spec.build(spec.budget(generic, "good")).scale == 3.0  # only what the constructor takes
+    assert spec.budget(typo, "my-name") == {}  # another submission name: the typo's entry is not this model's

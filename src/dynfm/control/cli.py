@@ -95,7 +95,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--results-dir", default="leaderboard/results",
                    help="folder of <model>/control.jsonl (default leaderboard/results)")
     r.add_argument("--protocol", default=None, help="only records of this control protocol (default: every one)")
-    r.add_argument("--out", default="runs/control", help="folder for control.md and the two PNGs (default runs/control)")
+    r.add_argument("--out", default="runs/control",
+                   help="folder for control.md and the two PNGs (default runs/control)")
     r.add_argument("--strict", action="store_true", help="exit 1 when any record is refused")
     r.set_defaults(func=cmd_report)
 

@@ -215,6 +215,7 @@ def run_control(
             built = build(spec, protocol)  # a fresh model per cell: no fit leaks into the next
         rec = _base_record(built, protocol, f, r, ds_sha)
         seed = protocol.seed + r
+        stage = "fit"  # what the error names: a predict that returns the wrong shape is no fit error
         try:
             t0 = time.perf_counter()
             if built.predictor is not None and not built.zero_shot:
@@ -234,11 +235,12 @@ def run_control(
                 rec["checkpoint_sha256"] = ck
             _set_threads(protocol.threads)
             if built.predictor is not None:
+                stage = "predict (open-loop test windows)"
                 rec["open_loop"] = open_loop_mse(
                     built.predictor, protocol, eval_split, oracle=built.model_name == "oracle"
                 )
         except Exception as exc:  # noqa: BLE001 - the cell fails, the track goes on
-            rec.update(status="failed", error=f"fit: {type(exc).__name__}: {exc}"[:2000])
+            rec.update(status="failed", error=f"{stage}: {type(exc).__name__}: {exc}"[:2000])
             rf.append(rec)
             written.append(rec)
             say(f"{built.model_name} f={f:g} r={r}: failed: {rec['error']}")

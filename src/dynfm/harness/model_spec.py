@@ -56,9 +56,10 @@ class ModelSpec:
     def budget(self, protocol: Protocol, name: str, device: str | None = None) -> dict[str, Any]:
         """The protocol's options for this model (+ ``device``), checked before any run starts.
 
-        A built-in model gets exactly its entry of ``budgets`` and an option it does not take is
-        an error naming the field; another model's options are filtered to what it accepts (the
-        ``"*"`` entry is generic). ``device`` goes only to constructors that take it.
+        A model gets exactly its entry of ``budgets`` (a built-in's by its name, one's own by the
+        submission name) and an option its constructor does not take is an error naming the
+        field; the generic ``"*"`` entry is filtered to what each model accepts. ``device`` goes
+        only to constructors that take it.
         """
         key = self.name if self.builtin else name
         # a renamed built-in also reads its former name's entry (protocols published before the rename)
@@ -69,7 +70,11 @@ class ModelSpec:
         except (TypeError, ValueError):
             sig = None
         var_kw = sig is None or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
-        if self.builtin and sig is not None and not var_kw:
+        # An entry written for this model (a built-in's, or one's own under its name) is checked: a typo
+        # such as `a_gird` would otherwise be dropped without a word. Only the generic "*" entry, written
+        # for every model, is filtered to what each constructor takes.
+        own_entry = self.builtin or key in protocol.budgets
+        if own_entry and sig is not None and not var_kw:
             unknown = sorted(set(opts) - set(sig.parameters))
             if unknown:
                 raise ValueError(
