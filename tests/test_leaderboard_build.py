@@ -342,16 +342,23 @@ def test_the_second_recipe_is_judged_beside_the_first() -> None:
             es.append(e)
     assert verdicts(es, claims.FIRST_RECIPE)["F1"] == "holds"
     second = verdicts(es, claims.SECOND_RECIPE)
-    # fm-pre's 30 is above lr's 20 at 100 %, where fm-pre-r1's 15 was below it
-    assert second["F1"] == "fails" and second["F3"] == "fails"
+    # Ft is ranked against its own set's baselines only: fm-ft-r1 (better everywhere) is no rival,
+    # lr and fnn (20 and 5 × the scale) are beaten by fm-ft's 2 ×; st of the second recipe has no results
+    assert second["F1"] == "holds", second
     ev = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.SECOND_RECIPE)}
-    assert "fm-ft-r1 1 ≤ Ft 2" in ev["F1"] and ev["F3"].startswith("Pre 30 vs lr ")
-    # X1 / X2 are first-recipe experiments whatever the roles; X3 uses the roles' Pre
+    assert "fm-ft-r1" not in ev["F1"] + ev["F2"]
+    # fm-pre's 30 is above lr's 20 at 100 %, where fm-pre-r1's 15 was below it
+    assert second["F3"] == "fails" and ev["F3"].startswith("Pre 30 vs lr ")
+    # X1 / X2 are each recipe's own: the first recipe's -control models, the second's -mech models
     es += [e for e in with_control(50.0, 0.5) if e.model.endswith("-control")]
     es += [_e("persistence", HW, 0.0, 30.0, 30.0, 30.0, "reference"), _e("fm-pre-mech", HW, 0.0, 20.0, 20, 20)]
+    first = {c.id: c.evidence for c in claims.evaluate(es, "p", claims.FIRST_RECIPE)}
+    assert "fm-ft-control 5 vs fm-ft-r1 10" in first["X2"] and "fm-pre-control 50 vs fm-pre-r1 500" in first["X1"]
+    ev = {c.id: c for c in claims.evaluate(es, "p", claims.SECOND_RECIPE)}
+    assert ev["X1"].verdict == "holds" and "cartpole-hw 0 %: fm-pre-mech 20 vs fm-pre 1e+03" in ev["X1"].evidence
+    assert ev["X2"].verdict == "not measured" and ev["X2"].evidence == "no records of fm-ft-mech in p"
     for roles in (claims.FIRST_RECIPE, claims.SECOND_RECIPE):
         ev = {c.id: c.evidence for c in claims.evaluate(es, "p", roles)}
-        assert "fm-ft-control 5 vs fm-ft-r1 10" in ev["X2"] and "fm-pre-control 50 vs fm-pre-r1 500" in ev["X1"]
         assert f"persistence 30, {roles.pre} {'500' if roles.pre == 'fm-pre-r1' else '1e+03'}" in ev["X3"]
 
 

@@ -3,15 +3,21 @@
 Each claim is turned into a test on the aggregated entries (`tables.Entry`) of one protocol and
 gets a verdict — ``holds``, ``fails`` or ``not measured`` (the models or datasets it needs have
 no results) — with the numbers that decided it, so a reader can check the verdict. The roles
-(Ft, Pre, LR, FNN, ST) are built-in submissions named by a `Roles`: one set per recipe of the
-transformers (the first, ``fm-ft-r1`` / ``fm-pre-r1``; the second, ``fm-ft`` / ``fm-pre``),
-each against this project's ``lr`` / ``fnn`` or the paper's ``lr-paper`` / ``fnn-paper``
-(`ROLE_SETS`); `shown` says which of them a protocol has the results for.
+(Ft, Pre, LR, FNN, ST, and the recipe's pretraining with inputs, Pre-ctl and Ft-ctl) are built-in
+submissions named by a `Roles`: one set per recipe of the transformers (the first, ``fm-ft-r1`` /
+``fm-pre-r1``; the second, ``fm-ft`` / ``fm-pre``), each against this project's ``lr`` / ``fnn``
+or the paper's ``lr-paper`` / ``fnn-paper`` (`ROLE_SETS`); `shown` says which of them a protocol
+has the results for. A table is about its own role set: wherever a claim ranks Ft, the rivals are
+that set's baselines — its LR, its FNN and its ST — and no other model, so the two tables of a
+recipe differ wherever their baselines do, and every counter-example they cite is one of them.
 Where the paper's wording is qualitative, the test is stated in the table:
 
-* "lowest median MSE / narrowest range at every fraction": Ft against every other trained,
-  ranked model at the same fraction, on every dataset Ft was run on; range = max − min (the
-  paper's "range of MSE values across the worst and best runs"), measured only with ≥ 2 repeats;
+* "lowest median MSE / narrowest range at every fraction" (F1, F2): Ft against the role set's LR,
+  FNN and ST at the same fraction, on every dataset Ft was run on; range = max − min (the
+  paper's "range of MSE values across the worst and best runs"), measured only with ≥ 2 repeats,
+  and only below 100 %: at 100 % every repeat trains on the whole pool (`dynfm.data.build.fraction_subsets`),
+  so a range there is over seeds only and a deterministic fit (``lr``) has none — F2 says so for
+  those cells ("n/a by construction") and counts them neither way;
 * "Pre beats LR on the fixed cart-pole": Pre's zero-shot median below LR's at every fraction;
 * "comparable to the FNN at low data": Pre's median at most 2× the FNN's at the smallest fraction;
 * "weak where actions matter": on every dataset with inputs, Pre's median above those of Ft and
@@ -19,45 +25,61 @@ Where the paper's wording is qualitative, the test is stated in the table:
 * "the best ST run can beat Ft at 100 % on hardware, while Ft's median stays better": on the
   hardware cart-pole at fraction 1, min(ST) < min(Ft) and median(Ft) < median(ST).
 
-Two questions beyond the paper, about ``fm-pre-control`` (pretraining continued on fields with
-an input) against ``fm-pre-r1`` (the same budget on autonomous fields) — first-recipe experiments,
-so they compare with the first recipe's models whatever the roles:
+Questions beyond the paper, each measured with the recipe's own models wherever they have records:
 
-* X1 "controlled pretraining helps zero-shot where actions matter": median(Pre-control) <
-  median(Pre) on every dataset with inputs;
-* X2 "... and after fine-tuning": median(Ft-control) < median(``fm-ft-r1``) at the smallest
-  fraction of every dataset with inputs;
+* X1 "pretraining on fields with an input helps zero-shot where actions matter":
+  median(Pre-ctl) < median(Pre) on every dataset with inputs. The first recipe's Pre-ctl is
+  ``fm-pre-control`` (``fm-pre-r1``'s stage 1 continued on ``rkhs-control``); the second's is
+  ``fm-pre-mech`` (``fm-pre``'s stage 3 on ``rkhs-mech`` instead of ``rkhs-pretrain``, then
+  stage 4 with the in-context fit: docs/recipe.md);
+* X2 "... and after fine-tuning": median(Ft-ctl) < median(Ft) at the smallest fraction of every
+  dataset with inputs (``fm-ft-control`` / ``fm-ft-mech``: the recipe's fine-tuning of Pre-ctl);
 * X3 "pretraining on mechanical fields with inputs (``rkhs-mech``) makes zero-shot prediction
   useful where actions matter": median(``fm-pre-mech``) below both persistence's and the roles'
   Pre's, zero-shot, on every actuated dataset, the held-out IP02 rig included; X3b the same for
   ``fm-pre-mech-bounded`` (the same weights, the in-context fit's rollout bounded).
+
+A zero-shot score needs no training data, so a protocol without a zero-shot model's runs may use
+another protocol's (`zero_shot_stand_ins`; the evidence names that protocol). The rule: both
+protocols score the dataset on the same test windows — the same dataset key (``id@vN`` and preset,
+whose every record validation has checked against the published manifest's sha256), the same
+test split and ``max_test_windows``, the same c and m — with the same runs (prediction batch size,
+seed, ``zero_shot_repeats``) and the same budget (constructor options) for that model; and every
+zero-shot model that ran in both scored the same there, bit for bit (else the two are not twins).
+A fitted model's records are never borrowed: its budget is what a protocol is about.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from dynfm.harness.protocol import DatasetEntry, Protocol
 from dynfm.leaderboard.tables import Entry, fmt, pct
+from dynfm.models import catalog
 
-FT_CTL, PRE_CTL = "fm-ft-control", "fm-pre-control"
 PRE_MECH, PRE_MECH_BOUNDED, PERSISTENCE = "fm-pre-mech", "fm-pre-mech-bounded", "persistence"
 FIXED = "cartpole-fixed-zero"
 WITH_ACTIONS = ("cartpole-random-pink", "cartpole-hw", "furuta-qube-hw")
 ACTUATED = (*WITH_ACTIONS, "cartpole-ip02-hw")  # X3 adds the held-out rig, scored zero-shot
 HW_CARTPOLE = "cartpole-hw"
 HOLDS, FAILS, NOT_MEASURED = "holds", "fails", "not measured"
+# (protocol, dataset key, model) -> the protocol whose zero-shot records of that model stand in there
+StandIns = Mapping[tuple[str, str, str], str]
 
 
 @dataclass(frozen=True)
 class Roles:
-    """Which submissions play the paper's roles: Ft (fine-tuned), Pre (zero-shot), LR, FNN, ST."""
+    """Which submissions play the paper's roles: Ft (fine-tuned), Pre (zero-shot), LR, FNN, ST, and
+    the recipe's pretraining on fields with an input, zero-shot (Pre-ctl, X1) and fine-tuned (Ft-ctl, X2)."""
 
     ft: str
     pre: str
     lr: str
     fnn: str
     st: str
+    pre_ctl: str
+    ft_ctl: str
     recipe: str = ""  # what the reader is told: "first recipe", "second recipe"
 
     @property
@@ -71,15 +93,18 @@ class Roles:
         """``fm-ft-r1-vs-lr``: an id for the table of this role set."""
         return f"{self.ft}-vs-{self.lr}"
 
+    @property
+    def baselines(self) -> tuple[str, str, str]:
+        """The models Ft is ranked against in F1 and F2: this set's LR, FNN and ST."""
+        return (self.lr, self.fnn, self.st)
 
-FIRST_RECIPE = Roles(ft="fm-ft-r1", pre="fm-pre-r1", lr="lr", fnn="fnn", st="st-r1", recipe="first recipe")
-FIRST_RECIPE_VS_PAPER = Roles(
-    ft="fm-ft-r1", pre="fm-pre-r1", lr="lr-paper", fnn="fnn-paper", st="st-r1", recipe="first recipe"
-)
-SECOND_RECIPE = Roles(ft="fm-ft", pre="fm-pre", lr="lr", fnn="fnn", st="st", recipe="second recipe")
-SECOND_RECIPE_VS_PAPER = Roles(
-    ft="fm-ft", pre="fm-pre", lr="lr-paper", fnn="fnn-paper", st="st", recipe="second recipe"
-)
+
+_R1 = dict(ft="fm-ft-r1", pre="fm-pre-r1", st="st-r1", pre_ctl="fm-pre-control", ft_ctl="fm-ft-control")
+_R2 = dict(ft="fm-ft", pre="fm-pre", st="st", pre_ctl=PRE_MECH, ft_ctl="fm-ft-mech")
+FIRST_RECIPE = Roles(**_R1, lr="lr", fnn="fnn", recipe="first recipe")
+FIRST_RECIPE_VS_PAPER = Roles(**_R1, lr="lr-paper", fnn="fnn-paper", recipe="first recipe")
+SECOND_RECIPE = Roles(**_R2, lr="lr", fnn="fnn", recipe="second recipe")
+SECOND_RECIPE_VS_PAPER = Roles(**_R2, lr="lr-paper", fnn="fnn-paper", recipe="second recipe")
 ROLE_SETS = (FIRST_RECIPE, FIRST_RECIPE_VS_PAPER, SECOND_RECIPE, SECOND_RECIPE_VS_PAPER)
 
 
@@ -97,16 +122,40 @@ def _base(ds: str) -> str:
     return ds.split("@")[0]
 
 
+def _one_subset(f: float) -> bool:
+    """Fraction 1 is the whole pool for every repeat (`dynfm.data.build.fraction_subsets`)."""
+    return f >= 1.0
+
+
 class _View:
-    def __init__(self, entries: list[Entry], protocol: str) -> None:
-        self.e = [e for e in entries if e.protocol == protocol and e.median is not None]
+    """The scored entries of one protocol, with the zero-shot entries of other protocols that stand in."""
+
+    def __init__(self, entries: list[Entry], protocol: str, stand_ins: StandIns | None = None) -> None:
+        self.protocol = protocol
+        scored = [e for e in entries if e.median is not None]
+        self.e = [e for e in scored if e.protocol == protocol]
+        self.borrowed = {
+            (key, model): e
+            for (p, key, model), src in (stand_ins or {}).items()
+            if p == protocol
+            for e in scored
+            if e.protocol == src and e.dataset == key and e.model == model and e.fraction == 0.0
+        }
 
     def get(self, model: str, ds_base: str, frac: float) -> list[Entry]:
-        return [e for e in self.e if e.model == model and _base(e.dataset) == ds_base and e.fraction == frac]
+        got = [e for e in self.e if e.model == model and _base(e.dataset) == ds_base and e.fraction == frac]
+        if got or frac != 0.0:
+            return got
+        return [e for (key, m), e in sorted(self.borrowed.items()) if m == model and _base(key) == ds_base]
 
     def one(self, model: str, ds_base: str, frac: float) -> Entry | None:
         got = self.get(model, ds_base, frac)
         return got[0] if got else None
+
+    def name(self, e: Entry, as_: str | None = None) -> str:
+        """How the evidence names an entry: ``as_`` or its model, and the protocol it stands in from."""
+        who = as_ or e.model
+        return who if e.protocol == self.protocol else f"{who} ({e.protocol}'s record)"
 
     def datasets_of(self, model: str) -> list[str]:
         return sorted({_base(e.dataset) for e in self.e if e.model == model})
@@ -122,34 +171,84 @@ def shown(entries: list[Entry], protocol: str, role_sets: tuple[Roles, ...] = RO
     return [r for r in role_sets if r.ft in have and (r.lr in have or r.fnn in have)]
 
 
+def _same_runs(p: Protocol, q: Protocol) -> bool:
+    """What of a protocol, besides its datasets, a zero-shot run depends on."""
+    def runs(x: Protocol) -> tuple[int, ...]:
+        return (x.c, x.m, x.batch_size, x.seed, x.zero_shot_repeats)
+
+    return runs(p) == runs(q)
+
+
+def _test_windows(d: DatasetEntry) -> tuple[str, str, int | None]:
+    return (d.key, d.test_split, d.max_test_windows)
+
+
+def zero_shot_stand_ins(entries: list[Entry], protocols: Mapping[str, Protocol]) -> dict[tuple[str, str, str], str]:
+    """Where a protocol lacks a zero-shot model's runs, the protocol whose runs of it stand in (the
+    module docstring has the rule): (protocol, dataset key, model) → that protocol, the first by name."""
+    zero = {(e.protocol, e.dataset, e.model): e for e in entries if e.fraction == 0.0 and e.train_dataset is None}
+    out: dict[tuple[str, str, str], str] = {}
+    for p_name, p in sorted(protocols.items()):
+        for q_name, q in sorted(protocols.items()):
+            if q_name == p_name or not _same_runs(p, q):
+                continue
+            for d in p.datasets:
+                twin = [x for x in q.datasets if not x.transfer and _test_windows(x) == _test_windows(d)]
+                if d.transfer or not twin:
+                    continue
+                here = {m: e for (pr, k, m), e in zero.items() if pr == p_name and k == d.key}
+                there = {m: e for (pr, k, m), e in zero.items() if pr == q_name and k == d.key}
+                if any((here[m].median, here[m].min, here[m].max) != (there[m].median, there[m].min, there[m].max)
+                       for m in set(here) & set(there)):
+                    continue  # the same model scored differently: these are not the same test windows
+                for m, e in sorted(there.items()):
+                    keys = catalog.budget_keys(m)
+                    if m in here or e.median is None or (p_name, d.key, m) in out or p.budget(*keys) != q.budget(*keys):
+                        continue
+                    out[(p_name, d.key, m)] = q_name
+    return out
+
+
 def _ft_best_everywhere(
-    v: _View, roles: Roles, stat: Callable[[Entry], float], what: str, min_runs: int = 1
+    v: _View, roles: Roles, stat: Callable[[Entry], float], what: str, *, min_runs: int = 1, seed_range: bool = False
 ) -> tuple[str, str]:
+    """Ft against the role set's baselines in every (dataset, fraction) cell; with ``seed_range`` the
+    cells at 100 % (one training subset: a range over seeds only) are named and not counted."""
     FT = roles.ft  # the paper's role names, upper case as in the docstring
-    checks, losses = 0, []
+    checks, losses, one_subset, zero = 0, [], 0, set()
     for ds in v.datasets_of(FT):
         for f in v.fracs(ds):
             ft = v.one(FT, ds, f)
             if ft is None or ft.n < min_runs:
                 continue
-            # every other trained, ranked model is a rival, the other recipe's Ft included
-            rivals = [
-                e
-                for e in v.e
-                if _base(e.dataset) == ds and e.fraction == f and e.model != FT and e.ranked and e.n >= min_runs
-            ]
+            rivals = [e for m in roles.baselines for e in v.get(m, ds, f) if e.ranked and e.n >= min_runs]
             if not rivals:
+                continue
+            if seed_range and _one_subset(f):
+                one_subset += 1
+                zero |= {e.model for e in rivals if stat(e) == 0.0}
                 continue
             checks += 1
             best = min(rivals, key=stat)
             if stat(best) <= stat(ft):
                 losses.append(f"{ds} {pct(f)}: {best.model} {fmt(stat(best))} ≤ Ft {fmt(stat(ft))}")
+    na = ""
+    if one_subset:
+        na = (
+            f"; 100 % ({one_subset} cell{'s' if one_subset > 1 else ''}): n/a by construction — every repeat "
+            "trains on the whole pool, so the range is over seeds only"
+            + (f" ({', '.join(sorted(zero))}: 0, a deterministic fit)" if zero else "")
+        )
     if not checks:
         runs = f" with at least {min_runs} repeats" if min_runs > 1 else ""
-        return NOT_MEASURED, f"needs {FT} and another trained model at the same fraction{runs}"
+        below = " below 100 %" if seed_range else ""
+        needs = f"needs {FT} and one of {', '.join(roles.baselines)} at the same fraction{below}{runs}"
+        return NOT_MEASURED, needs + na
+    cells = "cells" if checks > 1 else "cell"
     if losses:
-        return FAILS, f"Ft is not the {what} in {len(losses)} of {checks} cells: " + "; ".join(losses[:4])
-    return HOLDS, f"Ft has the {what} in all {checks} (dataset, fraction) cells"
+        return FAILS, f"Ft is not the {what} in {len(losses)} of {checks} {cells}: " + "; ".join(losses[:4]) + na
+    every = f"all {checks} (dataset, fraction) cells" if checks > 1 else "the one (dataset, fraction) cell"
+    return HOLDS, f"Ft has the {what} in {every}" + na
 
 
 def _tally(checks: int, notes: list[str], bad: list[str], missing: str, bad_says: str) -> tuple[str, str]:
@@ -159,10 +258,12 @@ def _tally(checks: int, notes: list[str], bad: list[str], missing: str, bad_says
     return (FAILS if bad else HOLDS), "; ".join(notes) + (f" — {bad_says} {', '.join(bad)}" if bad else "")
 
 
-def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
-    """The claims table of one protocol, with ``roles`` playing Ft, Pre, LR, FNN and ST."""
+def evaluate(entries: list[Entry], protocol: str, roles: Roles, stand_ins: StandIns | None = None) -> list[Claim]:
+    """The claims table of one protocol, with ``roles`` playing Ft, Pre, LR, FNN and ST; ``stand_ins``
+    (`zero_shot_stand_ins`) says where another protocol's zero-shot scores count here."""
     FT, PRE, LR, FNN, ST = roles.ft, roles.pre, roles.lr, roles.fnn, roles.st  # the paper's role names
-    v = _View(entries, protocol)
+    v = _View(entries, protocol, stand_ins)
+    rivals = ", ".join(roles.baselines)
     out = []
 
     verdict, ev = _ft_best_everywhere(v, roles, lambda e: e.median, "lowest median MSE")
@@ -170,17 +271,20 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
         Claim(
             "F1",
             "The fine-tuned model (Ft) has the lowest median MSE at every data fraction.",
-            "median(Ft) < median(every other trained model), each dataset and fraction",
+            f"median(Ft) < median of each of {rivals}, each dataset and fraction",
             verdict,
             ev,
         )
     )
-    verdict, ev = _ft_best_everywhere(v, roles, lambda e: e.max - e.min, "narrowest MSE range", min_runs=2)
+    verdict, ev = _ft_best_everywhere(
+        v, roles, lambda e: e.max - e.min, "narrowest MSE range", min_runs=2, seed_range=True
+    )
     out.append(
         Claim(
             "F2",
             "Ft has the narrowest MSE range (worst − best run) at every data fraction.",
-            "max − min over repeats of Ft < that of every other trained model",
+            f"max − min over repeats of Ft < that of each of {rivals}, each dataset and fraction below 100 % "
+            "(at 100 % the repeats share one training subset)",
             verdict,
             ev,
         )
@@ -195,7 +299,9 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
     else:
         worse = [e for e in lrs if e.median <= pre.median]
         verdict = FAILS if worse else HOLDS
-        ev = f"Pre {fmt(pre.median)} vs {LR} " + ", ".join(f"{fmt(e.median)} at {pct(e.fraction)}" for e in lrs)
+        ev = f"{v.name(pre, 'Pre')} {fmt(pre.median)} vs {LR} " + ", ".join(
+            f"{fmt(e.median)} at {pct(e.fraction)}" for e in lrs
+        )
     out.append(
         Claim(
             "F3",
@@ -214,7 +320,7 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
     else:
         ratio = pre.median / fnn.median
         verdict = HOLDS if ratio <= 2.0 else FAILS
-        ev = f"Pre {fmt(pre.median)} / {FNN} {fmt(fnn.median)} at {pct(fnn.fraction)} = {ratio:.2f}"
+        ev = f"{v.name(pre, 'Pre')} {fmt(pre.median)} / {FNN} {fmt(fnn.median)} at {pct(fnn.fraction)} = {ratio:.2f}"
     out.append(
         Claim(
             "F4",
@@ -232,12 +338,14 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
         fr = v.fracs(ds)
         if p is None or not fr:
             continue
-        rivals = [e for e in (v.one(FT, ds, fr[0]), v.one(FNN, ds, fr[0])) if e is not None]
-        if not rivals:
+        found = [e for e in (v.one(FT, ds, fr[0]), v.one(FNN, ds, fr[0])) if e is not None]
+        if not found:
             continue
         checks += 1
-        notes.append(f"{ds}: Pre {fmt(p.median)} vs " + ", ".join(f"{e.model} {fmt(e.median)}" for e in rivals))
-        if any(p.median <= e.median for e in rivals):  # Pre as good as a trained model: competitive
+        notes.append(
+            f"{ds}: {v.name(p, 'Pre')} {fmt(p.median)} vs " + ", ".join(f"{e.model} {fmt(e.median)}" for e in found)
+        )
+        if any(p.median <= e.median for e in found):  # Pre as good as a trained model: competitive
             fails.append(ds)
     verdict, ev = _tally(
         checks, notes, fails, f"needs {PRE} and {FT} or {FNN} on a dataset with inputs", "Pre competitive on"
@@ -273,10 +381,9 @@ def evaluate(entries: list[Entry], protocol: str, roles: Roles) -> list[Claim]:
             ev,
         )
     )
-    # X1, X2: first-recipe experiments (fm-pre-control continued the first recipe's stage 1), so
-    # they are measured against the first recipe's models whichever recipe plays the roles
-    out.append(_control_claim(v, "X1", PRE_CTL, FIRST_RECIPE.pre, smallest=False))
-    out.append(_control_claim(v, "X2", FT_CTL, FIRST_RECIPE.ft, smallest=True))
+    # X1, X2: the recipe's own pretraining with inputs against its Pre and Ft
+    out.append(_control_claim(v, "X1", roles.pre_ctl, PRE, smallest=False))
+    out.append(_control_claim(v, "X2", roles.ft_ctl, FT, smallest=True))
     out.append(_mech_claim(v, PRE, "X3", PRE_MECH, ""))
     out.append(_mech_claim(v, PRE, "X3b", PRE_MECH_BOUNDED, f", with the in-context fit bounded ({PRE_MECH_BOUNDED})"))
     return out
@@ -290,7 +397,10 @@ def _mech_claim(v: _View, PRE: str, cid: str, model: str, how: str) -> Claim:
         if mech is None or pers is None or pre is None:
             continue
         checks += 1
-        notes.append(f"{ds}: {model} {fmt(mech.median)} vs {PERSISTENCE} {fmt(pers.median)}, {PRE} {fmt(pre.median)}")
+        notes.append(
+            f"{ds}: {v.name(mech)} {fmt(mech.median)} vs {v.name(pers)} {fmt(pers.median)}, "
+            f"{v.name(pre)} {fmt(pre.median)}"
+        )
         if mech.median >= min(pers.median, pre.median):
             worse.append(ds)
     verdict, ev = _tally(
@@ -323,11 +433,16 @@ def _control_claim(v: _View, cid: str, ctl: str, base: str, *, smallest: bool) -
         if a is None or b is None:
             continue
         checks += 1
-        notes.append(f"{ds} {pct(f)}: {ctl} {fmt(a.median)} vs {base} {fmt(b.median)}")
+        notes.append(f"{ds} {pct(f)}: {v.name(a)} {fmt(a.median)} vs {v.name(b)} {fmt(b.median)}")
         if a.median >= b.median:
             worse.append(ds)
     where = "at the smallest fraction" if smallest else "zero-shot"
-    verdict, ev = _tally(checks, notes, worse, f"needs {ctl} and {base} on a dataset with inputs", "not better on")
+    have = {e.model for e in v.e} | {m for _, m in v.borrowed}
+    gone = [m for m in (ctl, base) if m not in have]
+    missing = f"needs {ctl} and {base} on a dataset with inputs"
+    if gone:  # a fine-tuned model's records are never borrowed: the lead decides whether to run it here
+        missing = f"no records of {' or '.join(gone)} in {v.protocol}"
+    verdict, ev = _tally(checks, notes, worse, missing, "not better on")
     what = "fine-tuned" if smallest else "zero-shot"
     return Claim(
         cid,

@@ -377,8 +377,9 @@ def build_leaderboard(
         # the paper's claims are about models trained and tested on one dataset: transfer columns stay out;
         # one table per recipe and set of baselines with results here (none: no claims table)
         own = [e for e in entries if e.train_dataset is None]
+        stand_ins = claims_mod.zero_shot_stand_ins(own, {k: v for r in res.used for k, v in r.protocols.items()})
         for roles in [] if proto in NO_CLAIMS else claims_mod.shown(own, proto):
-            cl = claims_mod.evaluate(own, proto, roles)
+            cl = claims_mod.evaluate(own, proto, roles, stand_ins)
             chead = ["", "finding (docs/paper.md)", "test", "verdict", "evidence"]
             cbody = [[c.id, c.finding, c.test, c.verdict, c.evidence] for c in cl]
             ctitle = f"Claims of the paper, {roles.title}"

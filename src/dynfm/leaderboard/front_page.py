@@ -85,22 +85,25 @@ def headline_table(entries: list[Entry], standings: list[Standing], protocol: st
     return md_table(head, rows)
 
 
-def claims_table(entries: list[Entry], protocol: str, roles: claims_mod.Roles) -> str:
-    cl = claims_mod.evaluate(entries, protocol, roles)
+def claims_table(
+    entries: list[Entry], protocol: str, roles: claims_mod.Roles, stand_ins: claims_mod.StandIns | None = None
+) -> str:
+    cl = claims_mod.evaluate(entries, protocol, roles, stand_ins)
     return md_table(
         ["", "finding", "verdict", "evidence"], [[c.id, c.finding, f"**{c.verdict}**", c.evidence] for c in cl]
     )
 
 
-def claims_tables(entries: list[Entry], protocol: str) -> list[str]:
-    """One titled claims table per role set with results in ``protocol`` (none: an empty list)."""
+def claims_tables(entries: list[Entry], protocol: str, stand_ins: claims_mod.StandIns | None = None) -> list[str]:
+    """One titled claims table per role set with results in ``protocol`` (none: an empty list);
+    ``stand_ins``: where other protocols' zero-shot scores count (`claims.zero_shot_stand_ins`)."""
     out = []
     for roles in claims_mod.shown(entries, protocol):
         out += [
             f"Claims of the paper, {roles.title} — protocol `{protocol}` "
             "(the tests: `src/dynfm/leaderboard/claims.py`; the recipes: `docs/recipe.md`):",
             "",
-            claims_table(entries, protocol, roles),
+            claims_table(entries, protocol, roles, stand_ins),
             "",
         ]
     return out
@@ -181,6 +184,7 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
     if proto is None:
         return "_No results of the paper's datasets yet: run `dynfm bench run` and `dynfm leaderboard build`._"
     p = protocols.get(proto)
+    stand_ins = claims_mod.zero_shot_stand_ins([e for e in entries if e.train_dataset is None], protocols)
     n_runs = sum(1 for r in records if r.get("protocol") == proto and r.get("status") == "ok")
     where = ", ".join(hosts(records, proto)) or "unknown"
     lines = [f"**Protocol `{proto}`**" + (f" ({p.description})" if p is not None and p.description else "")]
@@ -199,10 +203,10 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
         "",
         headline_table(entries, standings, proto),
         "",
-        *claims_tables(entries, proto),
+        *claims_tables(entries, proto, stand_ins),
     ]
     for other in EARLIER_CLAIMS.get(proto, ()):  # the first recipe's verdicts stay beside the second's
-        lines += claims_tables(entries, other)
+        lines += claims_tables(entries, other, stand_ins)
     ho = held_out_table(entries, proto)
     if ho:
         lines += ["The held-out IP02 rig (nobody trains on it; few-shot models see one of its four runs):", "", ho, ""]

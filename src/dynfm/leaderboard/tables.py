@@ -58,6 +58,7 @@ class Entry:
     per_step_median: list[float] = field(default_factory=list)
     leak: bool = False
     train_dataset: str | None = None  # transfer: the dataset trained on (id or id+preset); None: ``dataset``
+    fit: str = ""  # what the fits ran, from the records' ``fit`` (`fit_text`)
 
     @property
     def ranked(self) -> bool:
@@ -114,13 +115,41 @@ def _per_step(s: pd.Series) -> list[float]:
     return [float(v) for v in np.median(np.asarray(steps, dtype=np.float64), axis=0)]
 
 
+NO_FIT, NOT_RECORDED = "no fit", "not recorded"
+
+
+def fit_text(fits: list[Any]) -> str:
+    """What the fits of one entry's runs ran, from the records' ``fit`` (docs/design.md, "Results"):
+    ``400 of 400 steps, schedule``; ranges over repeats (``52–58 of 630 steps, max_seconds``).
+    A record without ``fit`` (the first recipe's, and models that report none) is "not recorded":
+    the board never guesses what a fit did."""
+    have = [f for f in fits if isinstance(f, dict)]
+    if not have:
+        return NOT_RECORDED
+
+    def span(key: str) -> str:
+        vals = sorted({v for f in have if isinstance(v := f.get(key), (int, float)) and not isinstance(v, bool)})
+        return "?" if not vals else f"{vals[0]:g}" if len(vals) == 1 else f"{vals[0]:g}–{vals[-1]:g}"
+
+    stops = sorted({str(f["stopped_by"]) for f in have if f.get("stopped_by")})
+    stepped = any("steps" in f or "steps_planned" in f for f in have)  # a closed-form fit (lr) runs none
+    text = f"{span('steps')} of {span('steps_planned')} steps" if stepped else "recorded, no optimizer steps"
+    text += f", {' / '.join(stops)}" if stops else ""
+    missing = len(fits) - len(have)
+    return text + (f"; {NOT_RECORDED} in {missing} of {len(fits)} runs" if missing else "")
+
+
+def _fits(s: pd.Series) -> list[Any]:
+    return list(s)
+
+
 def run_frame(runs: pd.DataFrame) -> pd.DataFrame:
     """The frame of `dynfm.harness.load_results` (a row per run) with the keys the tables group by.
 
     Adds ``dataset_key`` (``id`` or ``id+preset``: what is tested on) and ``train_key`` (the dataset
     trained on, for the records of a transfer entry; None otherwise); ``fraction`` becomes float."""
     df = runs.copy()
-    for col in ("preset", "train_dataset", "train_preset", "mse_per_step", "nmse", "mse"):
+    for col in ("preset", "train_dataset", "train_preset", "mse_per_step", "nmse", "mse", "fit"):
         if col not in df:
             df[col] = None
     df["dataset_key"] = [_key(d, p) for d, p in zip(df["dataset"], df["preset"], strict=True)]
@@ -154,6 +183,7 @@ def aggregate(runs: pd.DataFrame, kinds: Mapping[str, tuple[str, bool]]) -> list
         std=("mse", _std),
         nmse_median=("nmse", _np(np.median)),
         per_step_median=("mse_per_step", _per_step),
+        fits=("fit", _fits),
     )
     table = counts.join(stats, how="left").reset_index()
     entries = []
@@ -174,6 +204,7 @@ def aggregate(runs: pd.DataFrame, kinds: Mapping[str, tuple[str, bool]]) -> list
             for f in ("median", "min", "max", "q1", "q3", "mean", "std", "nmse_median"):
                 setattr(e, f, float(row[f]))
             e.per_step_median = row["per_step_median"]
+            e.fit = NO_FIT if e.fraction == 0.0 else fit_text(row["fits"])
         entries.append(e)
     _skill_and_rank(entries)
     return entries
@@ -389,6 +420,7 @@ def dataset_tables(
                 f"{fmt(e.mean)} ± {fmt(e.std)}",
                 "–" if e.skill is None else f"{e.skill:+.2f}",
                 "–" if e.rank is None else str(e.rank),
+                e.fit or "–",
             ]
         )
     return [pct(f) for f in fracs], wide, detail
@@ -405,6 +437,7 @@ DETAIL_HEADER = [
     "mean ± std",
     "skill vs lr",
     "rank",
+    "fit (steps run of planned, what stopped it)",
 ]
 
 

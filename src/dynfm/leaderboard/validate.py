@@ -97,6 +97,19 @@ class Report:
         """Some protocol cell of this folder may be ranked."""
         return not self.folder_errors and bool(self.protocols)
 
+    def fit_not_recorded(self, protocol: str) -> int:
+        """Runs of ``protocol`` that fitted (status ok, fraction > 0) and whose record has no ``fit``:
+        the board says "not recorded" for them (the first recipe's records, models that report none)."""
+        return sum(
+            r.get("protocol") == protocol and r.get("status") == "ok" and (r.get("fraction") or 0) > 0
+            and not isinstance(r.get("fit"), dict)
+            for r in self.records
+        )
+
+    def _fit_note(self, protocol: str) -> str:
+        n = self.fit_not_recorded(protocol)
+        return f"fit details not recorded in {n} run{'s' if n > 1 else ''}" if n else ""
+
     @property
     def refused_protocols(self) -> list[str]:
         return sorted(self.cell_errors)
@@ -115,7 +128,8 @@ class Report:
 
     def __str__(self) -> str:
         if self.ok:
-            protos = ", ".join(sorted(self.protocols)) or "no protocol"
+            notes = {p: self._fit_note(p) for p in self.protocols}
+            protos = ", ".join(f"{p} ({notes[p]})" if notes[p] else p for p in sorted(self.protocols)) or "no protocol"
             return f"{self.folder}: valid ({len(self.records)} runs; protocol {protos})"
         n = len(self.errors)
         verdict = "refused" if not self.usable else "partly refused"
@@ -127,7 +141,7 @@ class Report:
                 lines += [f"  - {e}" for e in self.cell_errors[p]]
             else:
                 k = sum(r.get("protocol") == p for r in self.records)
-                lines.append(f"  protocol {p}: valid ({k} runs)")
+                lines.append(f"  protocol {p}: valid ({'; '.join(filter(None, [f'{k} runs', self._fit_note(p)]))})")
         return "\n".join(lines)
 
 
@@ -248,6 +262,8 @@ def check_record(rec: dict[str, Any], line: int, where: str, sub_name: str | Non
     st = rec["status"]
     if st not in STATUSES:
         errs.append(f"{at}: field 'status' is {st!r}, expected one of {', '.join(STATUSES)}")
+    if "fit" in rec and not isinstance(rec["fit"], dict):  # optional (docs/design.md), an object where given
+        errs.append(f"{at}: field 'fit' has type {type(rec['fit']).__name__}, expected an object")
     if sub_name is not None and rec["model"] != sub_name:
         errs.append(f"{at}: field 'model' is {rec['model']!r} but submission.yaml names {sub_name!r}")
     if st == "ok":
