@@ -1,14 +1,14 @@
-# ladder-3: rung 3 of the budget ladder (docs/protocols.md, "Budget ladders"): the four paper datasets
-# and quick-steps' test windows, with every training budget a power of 4 of rung 1's. st, fm-ft and fm-ft-mech
-# run 1,600 optimizer steps of 16 windows (their validation-chosen recipe; only the schedule's length
-# changes, and validation runs 8 times a schedule); fnn and fnn-paper at most 16 epochs
-# (their recipe's early stopping, no step cap); lr is closed form (its rows are ladder-1's). Every ok record
-# of a fit carries its cost (require_cost). max_seconds is only a guard: a fit it stops says so.
+# ladder-3: rung 3 of the budget ladder at 2 % of the training data (docs/protocols.md, "Budget
+# ladders"): the four paper datasets and quick-steps' test windows, every training budget a power of 4 of
+# rung 1's. st, fm-ft and fm-ft-mech run 1,600 optimizer steps of 16 windows (their recipe, chosen on
+# validation windows; only the schedule's length changes, and validation runs 8 times a schedule); fnn and
+# fnn-paper at most 16 epochs (their recipe's early stopping, no step cap); lr is closed form (its rows are
+# rung 1's). Every ok record of a fit carries its cost (require_cost). max_seconds is only a guard.
 name: ladder-3
-description: "budget ladder, rung 3: transformers 1,600 steps of 16 windows, fnn at most 16 epochs; 3 repeats"
+description: "budget ladder at 2 %, rung 3: transformers 1,600 steps of 16 windows, fnn at most 16 epochs; 3 repeats"
 c: 32
 m: 32
-fractions: [0.02, 1.0]
+fractions: [0.02]
 repeats: 3
 zero_shot_repeats: 1
 seed: 0

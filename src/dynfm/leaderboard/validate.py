@@ -398,6 +398,8 @@ def _check_cell(
         )
         return
     rep.protocols[pname] = proto
+    if proto.require_cost:
+        _check_cost(items, res_path, pname, rerun, err)
     zero_shot = all(float(r["fraction"]) == 0.0 for r in recs)
     if zero_shot and sub is not None and sub.kind in ("from-scratch", "fine-tuned"):
         fits = kind_hint(pretrained=sub.kind == "fine-tuned", trains=False)
@@ -473,6 +475,46 @@ def _check_cell(
                 f"{rep.folder / SUBMISSION_FILE}: field 'pretraining_data' names evaluated "
                 f"dataset(s) {leaked} of protocol {pname}: that is not zero-shot"
             )
+
+
+# the cost fields a record of a cost-requiring protocol must carry (docs/protocols.md, "Cost fields"):
+# of every ok run, and of the fit where it trained
+PREDICT_COST_FIELDS = ("predict_cpu_s", "predict_flops_per_window")
+FIT_COST_FIELDS = ("fit_cpu_s", "fit_train_cpu_s", "fit_val_cpu_s", "fit_examples", "fit_flops")
+
+
+def cost_problem(rec: dict[str, Any]) -> str | None:
+    """What is wrong with an ok record's ``cost`` block, or ``None``: a missing, non-numeric or
+    negative field, named as ``cost.FIELD``."""
+    cost = rec.get("cost")
+    if not isinstance(cost, dict):
+        return "field 'cost' is missing"
+    need = PREDICT_COST_FIELDS + (FIT_COST_FIELDS if float(rec["fraction"]) > 0 else ())
+    for k in need:
+        v = cost.get(k)
+        if v is None:
+            return f"field 'cost.{k}' is missing"
+        if not isinstance(v, NUM) or isinstance(v, bool) or not _finite(v):
+            return f"field 'cost.{k}' is {v!r}, not a number"
+        if v < 0:
+            return f"field 'cost.{k}' is negative ({v})"
+    bound = cost.get("budget_bound")
+    if bound is not None and not isinstance(bound, bool):
+        return f"field 'cost.budget_bound' is {bound!r}, not true, false or null"
+    return None
+
+
+def _check_cost(
+    items: list[tuple[int, dict[str, Any]]], res_path: Path, pname: str, rerun: str, err: Callable[[str], None]
+) -> None:
+    """A protocol with ``require_cost: true`` ranks only records that say what their run cost."""
+    bad = [(i, p) for i, r in items if r.get("status") == "ok" and (p := cost_problem(r)) is not None]
+    if bad:
+        i, problem = bad[0]
+        err(
+            f"{res_path}: {len(bad)} record(s) of protocol {pname} lack their cost, e.g. line {i}: {problem} "
+            f"(protocol {pname} has require_cost: true); fix: rerun with this dynfm ({rerun})"
+        )
 
 
 def _check_trained_on(

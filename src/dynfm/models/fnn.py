@@ -16,6 +16,7 @@ state as the target (``target="next"``), not the increment.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 import time
@@ -29,6 +30,7 @@ import torch.nn as nn
 from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.base import BuiltinModel, check_predict_inputs
 from dynfm.models.linear import rollout
+from dynfm.training.cost import budget_bound, counted_flops, cpu_seconds
 
 
 class _Windows:
@@ -57,6 +59,15 @@ class _Windows:
             return feats, (nxt - self.mu[: nxt.shape[1]]) / self.sd[: nxt.shape[1]]
         last = self.x[traj, start + self.w - 1]
         return feats, (nxt - last - self.dmu) / self.dsd
+
+
+def _adam_step(net: nn.Module, opt: torch.optim.Optimizer, feats: torch.Tensor, tgt: torch.Tensor) -> torch.Tensor:
+    """One optimizer step on one mini-batch; returns its loss."""
+    loss = ((net(feats) - tgt) ** 2).mean()
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss
 
 
 class FNN(BuiltinModel):
@@ -188,6 +199,10 @@ class FNN(BuiltinModel):
         if self.max_steps is not None:
             planned = min(planned, self.max_steps)
         steps, stopped_by = 0, "schedule"
+        best_step: int | None = None
+        step_flops: int | None = None  # torch's count of the first optimizer step, multiplied below
+        val_flops: int | None = None
+        val_cpu = 0.0
         for epoch in range(self.max_epochs):
             net.train()
             perm = torch.randint(0, tr.n, (per_epoch * self.batch_size,), generator=gen)
@@ -197,24 +212,24 @@ class FNN(BuiltinModel):
                 break
             for i in range(n_here):
                 feats, tgt = tr.batch(perm[i * self.batch_size : (i + 1) * self.batch_size])
-                loss = ((net(feats) - tgt) ** 2).mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
+                if step_flops is None:  # every step has the same shapes: count one, multiply
+                    loss, step_flops = counted_flops(functools.partial(_adam_step, net, opt, feats, tgt))
+                else:
+                    loss = _adam_step(net, opt, feats, tgt)
                 total += float(loss.detach())
             steps += n_here
             rec = {"epoch": epoch + 1, "train_loss": total / n_here}
-            if val_idx is not None:
+            if val_idx is not None and va is not None:
+                c0 = cpu_seconds()
                 net.eval()
-                with torch.no_grad():
-                    vl = 0.0
-                    for s in range(0, len(val_idx), 4096):
-                        f, t = va.batch(val_idx[s : s + 4096])
-                        vl += float(((net(f) - t) ** 2).sum()) / t.shape[1]
-                    vl /= len(val_idx)
+                if val_flops is None:
+                    vl, val_flops = counted_flops(lambda: self._val_loss(net, va, val_idx))
+                else:
+                    vl = self._val_loss(net, va, val_idx)
+                val_cpu += cpu_seconds() - c0
                 rec["val_loss"] = vl
                 if vl < best:
-                    best, bad = vl, 0
+                    best, bad, best_step = vl, 0, steps
                     best_state = {k: v.clone() for k, v in net.state_dict().items()}
                 else:
                     bad += 1
@@ -230,6 +245,7 @@ class FNN(BuiltinModel):
         if best_state is not None:
             net.load_state_dict(best_state)
         net.eval()
+        n_val = sum(1 for r in self.history if "val_loss" in r)
         self._fit_info = {
             "steps_planned": int(planned),
             "steps": int(steps),
@@ -237,12 +253,31 @@ class FNN(BuiltinModel):
             "peak_lr": self.lr,
             "stopped_by": stopped_by,
             "best_val": None if not math.isfinite(best) else float(best),
+            "best_step": best_step,
             "train_seconds": round(time.perf_counter() - t0, 2),
+            # the cost fields (docs/protocols.md, "Cost fields"): the harness adds the fit's CPU time
+            "examples": int(steps) * self.batch_size,
+            "examples_unit": "one-step targets",
+            "val_cpu_seconds": round(val_cpu, 3),
+            "val_passes": n_val,
+            "flops": int(step_flops or 0) * int(steps) + int(val_flops or 0) * n_val,
+            "step_flops": step_flops,
+            "budget_bound": budget_bound(best_step, int(planned), stopped_by),
         }
         self.net, self.w = net, w
         self._norm = (mu, sd, dmu, dsd)
         self.d_x, self.d_u = train.d_x, train.d_u
         self.n_params = sum(p.numel() for p in net.parameters())
+
+    @staticmethod
+    def _val_loss(net: nn.Sequential, va: _Windows, val_idx: torch.Tensor) -> float:
+        """The one-step validation loss (mean squared standardized error per dimension)."""
+        with torch.no_grad():
+            vl = 0.0
+            for s in range(0, len(val_idx), 4096):
+                f, t = va.batch(val_idx[s : s + 4096])
+                vl += float(((net(f) - t) ** 2).sum()) / t.shape[1]
+        return vl / len(val_idx)
 
     def fit_info(self) -> dict[str, object] | None:
         """What the last fit ran (for the results record): steps planned and run, the stop."""

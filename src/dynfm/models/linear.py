@@ -26,6 +26,7 @@ import numpy as np
 
 from dynfm.data.trajectory import TrajectorySet
 from dynfm.models.base import BuiltinModel, check_predict_inputs
+from dynfm.training.cost import cpu_seconds
 
 
 def window_design(x: np.ndarray, u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -98,6 +99,8 @@ class LinearRegression(BuiltinModel):
         self.d_x: int | None = None
         self.d_u: int | None = None
         self.n_params = 0
+        self._val_cpu, self._val_flops = 0.0, 0  # validation's share of the last fit's cost
+        self._fit_info: dict[str, Any] | None = None
 
     def fit(self, train: TrajectorySet, val: TrajectorySet | None = None, *, seed: int = 0) -> None:
         if len(train) == 0:
@@ -107,10 +110,13 @@ class LinearRegression(BuiltinModel):
         p = w * (dx + train.d_u) + 1
         rows_per_chunk = max(1, self.max_design_elems // (p * (length - w)))
         auto = self.ridge == "auto" and val is not None and len(val) > 0
+        rows = n * (length - w)  # one-step targets in the solve
+        self._val_cpu, self._val_flops, n_lams = 0.0, 0, 1
         if not auto and float(self.ridge if self.ridge != "auto" else 0.0) == 0.0 and n <= rows_per_chunk:
             feats, tgt = window_design(train.x.astype(np.float64), train.u.astype(np.float64), w)
             coef = np.linalg.lstsq(feats, tgt, rcond=None)[0]
             self.ridge_selected = 0.0
+            solve_flops = 2 * rows * p * p  # least squares of a [rows, p] design (QR/SVD, leading term)
         else:
             gram = np.zeros((p, p))
             rhs = np.zeros((p, dx))
@@ -137,14 +143,40 @@ class LinearRegression(BuiltinModel):
                     best = (score, lam, cand)
             assert best is not None
             _, self.ridge_selected, coef = best
+            n_lams = len(lams)
+            # the Gram matrix and right-hand side, then one [p, p] solve per candidate λ (≈ 2p³ each)
+            solve_flops = 2 * rows * p * (p + dx) + n_lams * 2 * p**3
         self.w, self.coef, self.d_x, self.d_u = w, coef, dx, train.d_u
         self.n_params = int(coef.size)
+        self._fit_info = {
+            "ridge": self.ridge_selected,
+            "ridge_candidates": n_lams,
+            # the cost fields (docs/protocols.md, "Cost fields"): a closed-form solve has no steps;
+            # FLOPs by formula (numpy's solve runs no torch op to count)
+            "examples": int(rows),
+            "examples_unit": "one-step targets",
+            "val_cpu_seconds": round(self._val_cpu, 3),
+            "flops": int(solve_flops + self._val_flops),
+            "budget_bound": None,
+        }
+
+    def fit_info(self) -> dict[str, Any] | None:
+        """What the last fit ran: the selected ridge and the solve's cost (for the results record)."""
+        return self._fit_info
+
+    def predict_flops_per_window(self, c: int, m: int) -> int | None:
+        """FLOPs of one window's rollout: ``m`` steps of a ``[p] · [p, d_x]`` product."""
+        if self.coef is None:
+            return None
+        return int(2 * m * self.coef.shape[0] * self.coef.shape[1])
 
     def _val_score(self, coef: np.ndarray, w: int, val: TrajectorySet, max_windows: int = 256) -> float:
         """Rollout MSE of candidate weights on validation windows (context w, the rest predicted)."""
+        c0 = cpu_seconds()
         v = val.subset(np.arange(min(len(val), max_windows)))
         c = min(w, v.L - 1)
         xc, uc, uf, xf = v.windows(c, v.L - c)
+        self._val_flops += 2 * xc.shape[0] * uf.shape[1] * coef.shape[0] * coef.shape[1]
 
         def step(xw: np.ndarray, uw: np.ndarray) -> np.ndarray:
             b = xw.shape[0]
@@ -153,6 +185,7 @@ class LinearRegression(BuiltinModel):
         with np.errstate(over="ignore", invalid="ignore"):
             pred = rollout(step, xc.astype(np.float64), uc.astype(np.float64), uf.astype(np.float64), w)
             err = float(np.mean(np.sum((pred - xf) ** 2, axis=-1)))
+        self._val_cpu += cpu_seconds() - c0
         return err if np.isfinite(err) else float("inf")
 
     def _step(self, xw: np.ndarray, uw: np.ndarray) -> np.ndarray:

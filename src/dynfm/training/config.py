@@ -137,6 +137,11 @@ class TrainResult:
     warmup_steps: int = 0
     peak_lr: float = 0.0
     stopped_by: str = "schedule"  # "schedule" (all planned steps), "patience" or "max_seconds"
+    val_cpu_seconds: float = 0.0  # the part of cpu_seconds spent in validation passes
+    val_passes: int = 0
+    step_flops: int | None = None  # torch's FLOP count of one optimizer step (forward + backward)
+    val_pass_flops: int | None = None  # ... of one validation pass
+    batch_size: int = 0  # windows per optimizer step (examples seen = steps · batch_size)
 
 
 def warmup_of(cfg: TrainConfig, total: int) -> int:

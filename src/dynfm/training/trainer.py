@@ -19,6 +19,7 @@ configuration and the schedule `dynfm.training.config`; checkpoints `dynfm.train
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import os
@@ -39,6 +40,7 @@ from dynfm.networks import model_folder
 from dynfm.networks.transformer import DynTransformer, TransformerConfig
 from dynfm.training import checkpoint as ckpt
 from dynfm.training.config import TrainConfig, TrainResult, lr_at, total_steps, warmup_of
+from dynfm.training.cost import counted_flops, cpu_seconds
 from dynfm.training.step import TrainingData, sample_batch, training_loss, use_bf16, validation_loss
 
 # Fault injection for tests: SIGKILL this process right after the given step (and its checkpoint).
@@ -180,6 +182,12 @@ def train(
         "loss_sum": 0.0,
         "loss_n": 0,
         "stopped_by": "schedule",
+        # the fit's cost (docs/protocols.md, "Cost fields"): validation's share of the CPU time, and
+        # torch's FLOP count of the first optimizer step and of the first validation pass
+        "val_cpu_s": 0.0,
+        "val_passes": 0,
+        "step_flops": None,
+        "val_pass_flops": None,
     }
     best_state: dict[str, torch.Tensor] | None = None
     ema = _clone(model) if cfg.ema_decay is not None else None
@@ -236,12 +244,7 @@ def train(
         if world > 1:
             dist.barrier()
 
-    while state["step"] < n_total:
-        step = int(state["step"])
-        lr = lr_at(step, cfg, n_total)
-        for g in opt.param_groups:
-            g["lr"] = lr
-        batch = {k: v.to(device) for k, v in sample_batch(data, step, cfg, rank, world).items()}
+    def optimizer_step(batch: dict[str, torch.Tensor], step: int) -> torch.Tensor:
         loss = training_loss(net, batch, cfg, bf16)
         if not torch.isfinite(loss):
             raise RuntimeError(f"training diverged at step {step}: loss is {float(loss)}; lower the learning rate")
@@ -250,6 +253,31 @@ def train(
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
+        return loss
+
+    def timed_validation(**kw: Any) -> float:
+        """One validation pass, its CPU time booked apart from training's (and its FLOPs counted once)."""
+        c0 = cpu_seconds()
+        if state["val_pass_flops"] is None:
+            val, state["val_pass_flops"] = counted_flops(
+                lambda: validation_loss(model, vdata, cfg, rank, world, bf16, val_scale, **kw)
+            )
+        else:
+            val = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale, **kw)
+        state["val_cpu_s"] += cpu_seconds() - c0
+        state["val_passes"] += 1
+        return float(val)
+
+    while state["step"] < n_total:
+        step = int(state["step"])
+        lr = lr_at(step, cfg, n_total)
+        for g in opt.param_groups:
+            g["lr"] = lr
+        batch = {k: v.to(device) for k, v in sample_batch(data, step, cfg, rank, world).items()}
+        if state["step_flops"] is None:  # every step has the same shapes: count one, multiply
+            loss, state["step_flops"] = counted_flops(functools.partial(optimizer_step, batch, step))
+        else:
+            loss = optimizer_step(batch, step)
         if ema is not None:  # ramped in over the first steps: t = the steps done
             t = step + 1
             _ema_update(ema, model, min(float(cfg.ema_decay), (1.0 + t) / (10.0 + t)))
@@ -286,10 +314,10 @@ def train(
             live = _clone(model) if ema is not None else None
             if ema is not None:  # validate (and keep) the average, then train on from the live weights
                 model.load_state_dict(ema)
-            val = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale)
+            val = timed_validation()
             event = {"step": state["step"], "val_loss": val, "elapsed_s": round(elapsed, 3)}
             if cfg.val_input_flip:
-                flipped = validation_loss(model, vdata, cfg, rank, world, bf16, val_scale, flip_future_inputs=True)
+                flipped = timed_validation(flip_future_inputs=True)
                 event["val_loss_inputs_flipped"] = flipped
                 say(
                     f"step {state['step']} val with the horizon's inputs flipped {flipped:.5f} "
@@ -347,6 +375,11 @@ def train(
         # the schedule rises to its peak at the end of warm-up, then decays
         peak_lr=lr_at(max(0, min(int(state["step"]) - 1, warmup_of(cfg, n_total))), cfg, n_total),
         stopped_by=str(state.get("stopped_by", "schedule")),
+        val_cpu_seconds=float(state.get("val_cpu_s", 0.0)),
+        val_passes=int(state.get("val_passes", 0)),
+        step_flops=state.get("step_flops"),
+        val_pass_flops=state.get("val_pass_flops"),
+        batch_size=int(cfg.batch_size),
     )
     if out is not None and rank == 0:
         meta = {

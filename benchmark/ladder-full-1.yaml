@@ -1,0 +1,31 @@
+# ladder-full-1: rung 1 of the budget ladder at 100 % of the training data (docs/protocols.md, "Budget
+# ladders"): the four paper datasets and quick-steps' test windows, every training budget a power of 4 of
+# rung 1's. st, fm-ft and fm-ft-mech run 100 optimizer steps of 16 windows (their recipe, chosen on
+# validation windows; only the schedule's length changes, and validation runs 8 times a schedule); fnn and
+# fnn-paper at most 1 epoch (their recipe's early stopping, no step cap); lr is closed form (its rows are
+# rung 1's). Every ok record of a fit carries its cost (require_cost). max_seconds is only a guard.
+name: ladder-full-1
+description: "budget ladder at 100 %, rung 1: transformers 100 steps of 16 windows, fnn at most 1 epoch; 3 repeats"
+c: 32
+m: 32
+fractions: [1.0]
+repeats: 3
+zero_shot_repeats: 1
+seed: 0
+batch_size: 1024
+example_window: 0
+timeouts: {fit_s: 1800, predict_s: 600}
+require_cost: true
+ladder: {name: ladder-full, rung: 1}
+datasets:
+  - {id: cartpole-fixed-zero@v1, max_test_windows: 500}
+  - {id: cartpole-random-pink@v1, max_test_windows: 500}
+  - {id: furuta-qube-hw@v1, max_test_windows: 500}
+  - {id: cartpole-hw@v1, max_test_windows: 500}
+budgets:
+  fnn: {max_epochs: 1, max_steps: null, max_seconds: 1800}
+  fnn-paper: {max_epochs: 1, max_steps: null, max_seconds: 1800}
+  st: {steps: 100, batch_size: 16, epochs: null, val_every: 12, max_seconds: 1800}
+  fm-ft: {steps: 100, batch_size: 16, epochs: null, val_every: 12, max_seconds: 1800}
+  fm-ft-mech: {steps: 100, batch_size: 16, epochs: null, val_every: 12, max_seconds: 1800}
+  "*": {}

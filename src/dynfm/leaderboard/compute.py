@@ -1,0 +1,393 @@
+"""The compute axis of the board: MSE against what a fit cost, through the rungs of a budget ladder.
+
+Why: a score at one training budget mixes the method with the budget. A budget ladder
+(docs/protocols.md, "Budget ladders") runs the same recipes at budgets ×4 apart; each rung is an
+ordinary protocol whose records carry their cost (``cost.fit_cpu_s``, examples, FLOPs,
+``budget_bound``). This module turns them into, per ladder and dataset:
+
+* a log–log plot of the median test MSE against the median fit CPU-seconds, one line per model
+  through its rungs, the frontier (the lowest MSE reached within each CPU budget) marked, and the
+  pretrained models drawn twice: fine-tuning alone, and with their pretraining CPU-seconds added;
+* the table "best MSE within 10 / 100 / 1,000 / 10,000 CPU-seconds" per model;
+* the budget-bound fits per model and rung;
+* the equal-compute claims: which model is best at each budget, and the CPU-seconds at which the
+  fine-tuned transformers reach ``fnn``'s best MSE — or "not within the ladder".
+
+Everything is computed from the validated records; nothing here is typed in by hand.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynfm.harness.protocol import Protocol
+from dynfm.harness.protocol_files import builtin_protocols, load_protocol
+from dynfm.leaderboard import html as html_mod
+from dynfm.leaderboard import tables
+from dynfm.models import catalog
+
+BUDGETS = (10.0, 100.0, 1_000.0, 10_000.0)  # CPU-seconds of the "best MSE within" table
+# the crossing claims: these fine-tuned transformers against this baseline's best MSE
+CHALLENGERS = ("fm-ft", "fm-ft-mech")
+BASELINE = "fnn"
+
+
+@dataclass
+class Rung:
+    """One model's runs of one rung on one dataset: medians over its repeats."""
+
+    model: str
+    rung: int
+    protocol: str
+    n: int
+    mse: float
+    cpu_s: float
+    steps: float | None
+    examples: float | None
+    flops: float | None
+    bound: int  # fits whose best validation step lay in the schedule's last 10 %
+    bound_known: int  # fits that say whether they were budget-bound
+
+
+@dataclass
+class Ladder:
+    """A ladder's rungs per dataset and model (``curves[dataset][model]``, in rung order)."""
+
+    name: str
+    fraction: float
+    protocols: dict[int, Protocol]
+    curves: dict[str, dict[str, list[Rung]]] = field(default_factory=dict)
+
+
+def _median(values: Iterable[Any]) -> float | None:
+    v = [float(x) for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def collect(records: Iterable[dict[str, Any]], protocols: Mapping[str, Protocol]) -> list[Ladder]:
+    """The ladders of the validated ``records`` (only protocols with a ``ladder`` block, ok runs)."""
+    groups: dict[tuple[str, int, str, str], list[dict[str, Any]]] = {}
+    ladders: dict[str, Ladder] = {}
+    for rec in records:
+        p = protocols.get(rec["protocol"])
+        if p is None or p.ladder is None or rec.get("status") != "ok" or float(rec["fraction"]) == 0:
+            continue
+        name, rung = p.ladder["name"], int(p.ladder["rung"])
+        lad = ladders.setdefault(name, Ladder(name, float(rec["fraction"]), {}))
+        lad.protocols[rung] = p
+        groups.setdefault((name, rung, tables.dataset_key(rec), rec["model"]), []).append(rec)
+    for (name, rung, ds, model), recs in sorted(groups.items()):
+        costs = [r.get("cost") or {} for r in recs]
+        fits = [r.get("fit") or {} for r in recs]
+        known = [c.get("budget_bound") for c in costs if c.get("budget_bound") is not None]
+        mse, cpu = _median(r["mse"] for r in recs), _median(c.get("fit_cpu_s") for c in costs)
+        if mse is None or cpu is None:
+            continue
+        ladders[name].curves.setdefault(ds, {}).setdefault(model, []).append(
+            Rung(
+                model=model,
+                rung=rung,
+                protocol=recs[0]["protocol"],
+                n=len(recs),
+                mse=mse,
+                cpu_s=cpu,
+                steps=_median(f.get("steps") for f in fits),
+                examples=_median(c.get("fit_examples") for c in costs),
+                flops=_median(c.get("fit_flops") for c in costs),
+                bound=sum(bool(b) for b in known),
+                bound_known=len(known),
+            )
+        )
+    for lad in ladders.values():
+        for per_model in lad.curves.values():
+            for rungs in per_model.values():
+                rungs.sort(key=lambda r: r.rung)
+    return [ladders[k] for k in sorted(ladders)]
+
+
+@functools.cache
+def pretraining_cpu_seconds(model: str) -> float | None:
+    """CPU-seconds of every pretraining stage behind a built-in's released weights, summed along the
+    checkpoint's own record (``info.cpu_seconds`` and its ``init_from_info`` chain); ``None`` for a
+    model without released weights. A stage that recorded only its wall time (fm-pre-r1's first, run
+    on one thread) counts its wall seconds: on one thread an upper bound of its CPU time."""
+    if model not in catalog.BUILTINS:
+        return None
+    release = catalog.entry(model).release  # imports the class (torch): only for a board with a ladder
+    if not release:
+        return None
+    path = catalog.BASELINES / str(release) / "config.json"
+    if not path.is_file():
+        return None
+    info: Any = json.loads(path.read_text()).get("info") or {}
+    total = 0.0
+    while isinstance(info, dict) and info:
+        spent = info.get("cpu_seconds", info.get("wall_seconds"))
+        if spent is None:
+            return None
+        total += float(spent)
+        info = info.get("init_from_info")
+    return total
+
+
+def best_within(rungs: list[Rung], budget: float, extra: float = 0.0) -> Rung | None:
+    """The rung of lowest median MSE among those whose median fit CPU-seconds (+ ``extra``) fit ``budget``."""
+    ok = [r for r in rungs if r.cpu_s + extra <= budget]
+    return min(ok, key=lambda r: r.mse) if ok else None
+
+
+def frontier(per_model: Mapping[str, list[Rung]]) -> list[Rung]:
+    """The points no cheaper point beats: sorted by CPU-seconds, each with a lower MSE than all before."""
+    pts = sorted((r for rungs in per_model.values() for r in rungs), key=lambda r: (r.cpu_s, r.mse))
+    out: list[Rung] = []
+    for r in pts:
+        if not out or r.mse < out[-1].mse:
+            out.append(r)
+    return out
+
+
+def crossing(per_model: Mapping[str, list[Rung]], challenger: str, baseline: str = BASELINE) -> str:
+    """At how many fit CPU-seconds ``challenger``'s curve first reaches ``baseline``'s best median MSE."""
+    base, chal = per_model.get(baseline), per_model.get(challenger)
+    if not base or not chal:
+        return "not measured (no records)"
+    target = min(base, key=lambda r: r.mse)
+    hit = next((r for r in chal if r.mse <= target.mse), None)
+    if hit is None:
+        top = chal[-1]
+        return (f"not within the ladder (top rung {_steps(top)}, MSE {tables.fmt(top.mse)} "
+                f"> {tables.fmt(target.mse)})")
+    return (f"{_secs(hit.cpu_s)} CPU-s (rung {hit.rung}, {_steps(hit)}: MSE {tables.fmt(hit.mse)} "
+            f"≤ {tables.fmt(target.mse)})")
+
+
+def _steps(r: Rung) -> str:
+    return f"{r.steps:,.0f} steps" if r.steps is not None else f"rung {r.rung}"
+
+
+def _secs(v: float) -> str:
+    return f"{v:,.0f}" if v >= 10 else f"{v:.2g}"
+
+
+def _title(lad: Ladder) -> str:
+    return f"Compute axis: ladder `{lad.name}` ({tables.pct(lad.fraction)} of the training data)"
+
+
+def _rungs_line(lad: Ladder) -> str:
+    return "; ".join(
+        f"rung {k}: `{p.name}` ({p.description.split(':', 1)[-1].strip()})" for k, p in sorted(lad.protocols.items())
+    )
+
+
+def _model_order(per_model: Mapping[str, list[Rung]]) -> list[str]:
+    return sorted(per_model, key=lambda m: (min(r.mse for r in per_model[m]), m))
+
+
+def within_table(lad: Ladder, ds: str) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of "best median MSE within B CPU-seconds" for one dataset."""
+    per_model = lad.curves[ds]
+    header = ["model", *[f"≤ {b:,.0f} CPU-s" for b in BUDGETS], "fits budget-bound"]
+    rows = []
+    for m in _model_order(per_model):
+        rungs = per_model[m]
+        cells = []
+        for b in BUDGETS:
+            r = best_within(rungs, b)
+            cells.append("—" if r is None else f"{tables.fmt(r.mse)} (r{r.rung})")
+        bound = sum(r.bound for r in rungs)
+        known = sum(r.bound_known for r in rungs)
+        rows.append([f"`{m}`", *cells, f"{bound} of {known}" if known else "n/a"])
+        pre = pretraining_cpu_seconds(m)
+        if pre is not None:
+            cells = []
+            for b in BUDGETS:
+                r = best_within(rungs, b, extra=pre)
+                cells.append("—" if r is None else f"{tables.fmt(r.mse)} (r{r.rung})")
+            rows.append([f"`{m}` + pretraining ({_secs(pre)} CPU-s)", *cells, ""])
+    return header, rows
+
+
+def rung_table(lad: Ladder, ds: str) -> tuple[list[str], list[list[str]]]:
+    """Per model and rung: runs, median MSE, fit CPU-seconds, steps, examples, FLOPs, budget-bound."""
+    header = ["model", "rung", "runs", "median MSE", "fit CPU-s", "steps", "examples", "fit FLOPs", "budget-bound"]
+    rows = []
+    for m in _model_order(lad.curves[ds]):
+        for r in lad.curves[ds][m]:
+            rows.append([
+                f"`{m}`", str(r.rung), str(r.n), tables.fmt(r.mse), _secs(r.cpu_s),
+                "—" if r.steps is None else f"{r.steps:,.0f}",
+                "—" if r.examples is None else f"{r.examples:,.0f}",
+                "—" if r.flops is None else f"{r.flops:.3g}",
+                f"{r.bound} of {r.bound_known}" if r.bound_known else "n/a",
+            ])
+    return header, rows
+
+
+def claims_rows(lad: Ladder) -> tuple[list[str], list[list[str]]]:
+    """The equal-compute claims per dataset: the best model within each budget, and the crossings."""
+    header = ["dataset", *[f"best ≤ {b:,.0f} CPU-s" for b in BUDGETS],
+              *[f"`{c}` reaches `{BASELINE}`'s best MSE at" for c in CHALLENGERS]]
+    rows = []
+    for ds in sorted(lad.curves):
+        per_model = lad.curves[ds]
+        cells = []
+        for b in BUDGETS:
+            best = [(r, m) for m, rungs in per_model.items() if (r := best_within(rungs, b)) is not None]
+            cells.append("—" if not best else "`{}` {}".format(*min(((m, tables.fmt(r.mse)) for r, m in best),
+                                                                     key=lambda t: float(t[1]))))
+        rows.append([f"`{ds}`", *cells, *[crossing(per_model, c) for c in CHALLENGERS]])
+    return header, rows
+
+
+def shipped_rungs(name: str) -> dict[int, Protocol]:
+    """The rungs of ladder ``name`` among the protocols that ship with dynfm (``benchmark/``)."""
+    out = {}
+    for pname in builtin_protocols():
+        try:
+            p = load_protocol(pname)
+        except (OSError, ValueError):
+            continue  # a broken file is `leaderboard validate`'s to report, not the compute section's
+        if p.ladder is not None and p.ladder["name"] == name:
+            out[int(p.ladder["rung"])] = p
+    return out
+
+
+def missing_rungs(lad: Ladder) -> tuple[list[str], list[list[str]]]:
+    """Per model with a budget in the ladder, the rungs (shipped or recorded) it has no validated
+    records of — what is left to run — with an estimate of their cost: the model's measured fit
+    CPU-seconds per optimizer step on its recorded rungs times the steps the rung plans."""
+    rungs = {**shipped_rungs(lad.name), **lad.protocols}
+    models = sorted({m for p in rungs.values() for m in p.budgets if m != "*"})
+    datasets = sorted({d.key for p in rungs.values() for d in p.datasets})
+    header = ["model", "rung", "protocol", "datasets without records", "runs", "estimated CPU-hours"]
+    rows = []
+    for m in models:
+        done = [r for ds in lad.curves for r in lad.curves[ds].get(m, [])]
+        per_step = _median(r.cpu_s / r.steps for r in done if r.steps)
+        for k, p in sorted(rungs.items()):
+            lacking = [ds for ds in datasets if not any(r.rung == k for r in lad.curves.get(ds, {}).get(m, []))]
+            if not lacking:
+                continue
+            runs = len(lacking) * p.repeats
+            steps = p.budgets.get(m, {}).get("steps")
+            est = "—" if per_step is None or not steps else f"{per_step * steps * runs / 3600:.1f}"
+            rows.append([f"`{m}`", str(k), f"`{p.name}`", "all" if len(lacking) == len(datasets) else
+                         ", ".join(lacking), str(runs), est])
+    return header, rows
+
+
+def ladder_plot(lad: Ladder, ds: str, path: Path, colors: Mapping[str, str]) -> Path:
+    """MSE against fit CPU-seconds, log–log: a line per model, pretrained ones again with their
+    pretraining cost added (dashed), the frontier (fine-tuning cost) as a grey step line."""
+    from dynfm.leaderboard import plots as plots_mod  # matplotlib: only where a plot is drawn
+
+    plt = plots_mod.plt
+    fig, ax = plt.subplots(figsize=(8.0, 4.6))
+    per_model = lad.curves[ds]
+    front = frontier(per_model)
+    if len(front) > 1:
+        xs = [r.cpu_s for r in front] + [max(r.cpu_s for rs in per_model.values() for r in rs) * 1.5]
+        ys = [r.mse for r in front] + [front[-1].mse]
+        ax.step(xs, ys, where="post", color="#bbbbbb", lw=5, alpha=0.6, zorder=1, label="frontier")
+    for m in plots_mod._order(per_model):
+        rungs = per_model[m]
+        col = colors.get(m, plots_mod.color(m))
+        x, y = [r.cpu_s for r in rungs], [r.mse for r in rungs]
+        ax.plot(x, y, "o-", color=col, lw=1.8, ms=5, zorder=3, label=m)
+        for r in rungs:
+            ax.annotate(f"{r.steps:,.0f}" if r.steps is not None else f"r{r.rung}", (r.cpu_s, r.mse),
+                        textcoords="offset points", xytext=(4, 4), fontsize=6.5, color=col)
+        pre = pretraining_cpu_seconds(m)
+        if pre is not None:
+            ax.plot([v + pre for v in x], y, "s--", color=col, lw=1.0, ms=3.5, alpha=0.7, zorder=2,
+                    label=f"{m} + pretraining")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("fit CPU-seconds (median over repeats; training + validation; one thread)")
+    ax.set_ylabel("test MSE (median over repeats)")
+    ax.set_title(f"{ds} at {tables.pct(lad.fraction)}: MSE against compute (ladder {lad.name}; labels: steps)",
+                 fontsize=9.5)
+    ax.grid(True, which="both", alpha=0.25)
+    plots_mod._legend(ax)
+    return plots_mod._save(fig, path)
+
+
+def render(
+    records: list[dict[str, Any]],
+    protocols: Mapping[str, Protocol],
+    out: Path,
+    *,
+    make_plots: bool = True,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[list[str], list[html_mod.Section], list[Path]]:
+    """The board's compute-axis sections: Markdown lines, page sections and the files written."""
+    md: list[str] = []
+    sections: list[html_mod.Section] = []
+    files: list[Path] = []
+    for lad in collect(records, protocols):
+        title = _title(lad)
+        intro = (
+            f"Rungs: {_rungs_line(lad)}. Each point is a model's median over its repeats at one rung: the test MSE "
+            "against the fit's CPU-seconds (process CPU time of `fit`, training and validation, one torch thread). "
+            "Pretrained models are listed twice: fine-tuning alone, and with the CPU-seconds of the pretraining "
+            "behind their weights (from the checkpoint's own record). A fit is budget-bound when its best "
+            "validation step lies in the last 10 % of its schedule."
+        )
+        md += [f"## {title}", "", intro, ""]
+        sec = html_mod.Section(title=title, intro=intro)
+        ch, cr = claims_rows(lad)
+        md += ["**At equal compute** (best median MSE within each budget of fit CPU-seconds; crossings of "
+               f"`{BASELINE}`'s best MSE):", "", tables.md_table(ch, cr), ""]
+        sec.tables.append(("At equal compute", html_mod.Table(ch, cr)))
+        mh, mr = missing_rungs(lad)
+        if mr:
+            md += ["**Not run yet** (the estimate: the model's measured fit CPU-seconds per step on its recorded "
+                   "rungs × the rung's steps × its runs; `dynfm bench plan --protocol P` prices a rung before any "
+                   "run):", "", tables.md_table(mh, mr), ""]
+            sec.tables.append(("Not run yet", html_mod.Table(mh, mr)))
+        for ds in sorted(lad.curves):
+            md += [f"### {ds}", ""]
+            wh, wr = within_table(lad, ds)
+            rh, rr = rung_table(lad, ds)
+            md += ["Best median MSE within a budget of fit CPU-seconds (rung in brackets):", "",
+                   tables.md_table(wh, wr), "", tables.md_table(rh, rr), ""]
+            sec.tables += [(f"{ds}: best MSE within a budget", html_mod.Table(wh, wr)),
+                           (f"{ds}: every rung", html_mod.Table(rh, rr))]
+            if make_plots:
+                path = ladder_plot(lad, ds, out / "plots" / "compute" / lad.name / f"{ds}.png", colors or {})
+                files.append(path)
+                rel = path.relative_to(out).as_posix()
+                md += [f"![MSE against fit CPU-seconds, {ds}]({rel})", ""]
+                sec.images.append((f"{ds}: MSE against fit CPU-seconds", path))
+        sections.append(sec)
+    return md, sections, files
+
+
+def budget_bound_counts(records: Iterable[dict[str, Any]], protocol: str) -> dict[str, tuple[int, int]]:
+    """Per model on ``protocol``: (fits budget-bound, fits that say) — from ``cost.budget_bound`` where
+    recorded, else from the ``fit`` record's best step, planned steps and stop (records made before the
+    cost fields existed)."""
+    from dynfm.training.cost import budget_bound  # the one rule, shared with the models
+
+    out: dict[str, list[int]] = {}
+    for rec in records:
+        if rec.get("protocol") != protocol or rec.get("status") != "ok" or float(rec["fraction"]) == 0:
+            continue
+        cost, fit = rec.get("cost") or {}, rec.get("fit")
+        bound = cost.get("budget_bound")
+        if bound is None and isinstance(fit, dict) and fit.get("steps_planned"):
+            bound = budget_bound(fit.get("best_step"), int(fit["steps_planned"]), str(fit.get("stopped_by")))
+        if bound is None:
+            continue
+        c = out.setdefault(rec["model"], [0, 0])
+        c[0] += int(bool(bound))
+        c[1] += 1
+    return {m: (a, b) for m, (a, b) in sorted(out.items())}
+
