@@ -12,9 +12,11 @@ from pathlib import Path
 import pytest
 
 from dynfm.data.build import PARTS, build_dataset
+from dynfm.data.registry import resolve
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC = "rkhs-control"
+SMALL = f"{resolve(SPEC).version}+small"  # the cache folder of the current version's small preset
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +34,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory):
 def test_killed_build_resumes_to_the_same_manifest(tmp_path: Path, reference) -> None:
     home = tmp_path / "home"
     env = {**os.environ, "DYNFM_HOME": str(home), "OMP_NUM_THREADS": "1"}
-    parts = home / "datasets" / SPEC / "v1+small" / PARTS
+    parts = home / "datasets" / SPEC / SMALL / PARTS
     proc = subprocess.Popen(
         [sys.executable, "-m", "dynfm.cli", "datasets", "build", SPEC, "--preset", "small", "--quiet"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -63,7 +65,7 @@ def test_killed_build_resumes_to_the_same_manifest(tmp_path: Path, reference) ->
 
 def test_corrupt_part_is_rebuilt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, reference) -> None:
     monkeypatch.setenv("DYNFM_HOME", str(tmp_path))
-    parts = tmp_path / "datasets" / SPEC / "v1+small" / PARTS
+    parts = tmp_path / "datasets" / SPEC / SMALL / PARTS
     parts.mkdir(parents=True)
     (parts / "train-00000.parquet").write_bytes(b"not parquet at all")
     assert build_dataset(SPEC, preset="small", progress=False).sha256 == reference.sha256

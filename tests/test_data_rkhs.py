@@ -22,7 +22,7 @@ from dynfm.data.builders.rkhs import (
 )
 from dynfm.data.trajectory import DataError
 from dynfm.systems import simulator_from_params
-from dynfm.systems.rkhs import RKHSVectorField, rkhs_norms
+from dynfm.systems.rkhs import RKHSVectorField, evaluate_portable, rkhs_norms, rkhs_norms_portable
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -164,3 +164,26 @@ def test_impossible_selection_is_a_clear_error() -> None:
     cfg = small_cfg(tv_min=500.0, tv_max=501.0, tv_delta=0.5, max_attempts_factor=2)
     with pytest.raises(DataError, match="passed the selection"):
         shard(cfg, n=50)
+
+
+def test_the_portable_arithmetic_computes_the_same_field_and_norms() -> None:
+    """``arith: portable`` (rkhs-control@v2) changes the rounding only: norms hit their targets, and
+    the field agrees with a direct float64 computation to float64 accuracy."""
+    g = validate_generator(small_cfg(CONTROL))
+    assert g["arith"] == "portable" and validate_generator(small_cfg())["arith"] == "numpy"
+    sim = simulate_batch(np.random.default_rng(3), g, 64, 64, 4, 1)
+    sup, alp = sim["support"].astype(np.float64), sim["alpha"].astype(np.float64)
+    got = rkhs_norms(sup, alp, sim["ell"], g["sigma2"])
+    mask = sim["norm"] > 0
+    np.testing.assert_allclose(got[mask], sim["norm"][mask], rtol=2e-3)
+    np.testing.assert_allclose(rkhs_norms_portable(sup, alp, sim["ell"], g["sigma2"]), got, rtol=1e-12, atol=1e-12)
+    z = np.random.default_rng(4).uniform(-2, 2, (64, 5)).astype(np.float32)
+    sq = ((z[:, None, :].astype(np.float64) - sup) ** 2).sum(-1)
+    ref = np.einsum("bn,bin->bi", np.exp(-sq / (2.0 * sim["ell"].astype(np.float64)[:, None] ** 2)), alp)
+    np.testing.assert_allclose(evaluate_portable(z, sim["support"], sim["alpha"], sim["ell"], 1.0), ref,
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_an_unknown_arithmetic_is_refused_naming_the_field() -> None:
+    with pytest.raises(DataError, match=r"config\.yaml: generator\.arith must be one of \['numpy', 'portable'\]"):
+        validate_generator(small_cfg(arith="fast"))

@@ -18,6 +18,7 @@ from dynfm.data.builders import BuildContext, get_builder
 from dynfm.data.manifest import Manifest
 from dynfm.data.registry import card_header, list_datasets, resolve
 from dynfm.fileio import sha256_file
+from dynfm.systems.portable_math import numpy_dispatch_targets
 
 REPO = Path(__file__).resolve().parents[1]
 IDS = sorted(p.name for p in (REPO / "datasets").iterdir() if (p / "config.yaml").exists())
@@ -49,7 +50,11 @@ def test_registry_lists_every_definition() -> None:
 
 
 @pytest.mark.parametrize(
-    "dataset_id", ["cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw", "cartpole-hw", "cartpole-ip02-hw"]
+    "dataset_id",
+    [
+        "cartpole-fixed-zero", "cartpole-random-pink", "furuta-qube-hw", "cartpole-hw", "cartpole-ip02-hw",
+        "silverbox-hw", "cascaded-tanks-hw",
+    ],
 )
 def test_rebuilding_reproduces_the_published_manifest(dataset_id: str, mirror_dir: Path) -> None:
     d = resolve(dataset_id)
@@ -59,11 +64,28 @@ def test_rebuilding_reproduces_the_published_manifest(dataset_id: str, mirror_di
     assert built.sha256 == published.sha256
 
 
-@pytest.mark.parametrize("dataset_id", ["rkhs-pretrain", "rkhs-control", "rkhs-mech"])
-def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str, tmp_path: Path) -> None:
+# The v1 RKHS corpora compute in numpy's float32 arithmetic: their bytes reach numpy's SIMD float32
+# exp, whose AVX2+FMA3 (X86_V3) and AVX-512 loops agree with each other (the published bytes are an
+# AVX-512 CPU's; an AVX2 CPU rebuilds them) but not with its baseline loop. The one BLAS dot product
+# (rkhs-control's 5-long sgemv, kernel-dependent) is summed explicitly in the Skylake-X kernel's
+# order (dynfm.systems.portable_math.dot_sgemv_skylakex). rkhs-control@v2 is portable: no condition.
+NUMPY_ARITH_NEEDS = "X86_V3"
+NUMPY_ARITH_SKIP = (
+    "the v1 bytes come from numpy's SIMD float32 exp, which numpy runs only on an x86-64 CPU with AVX2+FMA3 "
+    f"or AVX-512 (its {NUMPY_ARITH_NEEDS} target); here numpy dispatches to {{targets}}, whose exp differs in "
+    "the last bit; rkhs-control@v2 (arith: portable) is the version that rebuilds on every CPU"
+)
+
+
+@pytest.mark.parametrize("spec", ["rkhs-pretrain", "rkhs-control@v1", "rkhs-control@v2", "rkhs-mech"])
+def test_first_shard_of_the_million_trajectory_corpus_reproduces(spec: str, tmp_path: Path) -> None:
     """The full corpus takes minutes; its first file (50,000 rows) is rebuilt and compared instead."""
-    d = resolve(dataset_id)
+    d = resolve(spec)
     cfg = d.resolved_config()
+    arith = (cfg.get("generator") or {}).get("arith", "numpy")
+    targets = numpy_dispatch_targets()
+    if arith == "numpy" and NUMPY_ARITH_NEEDS not in targets:
+        pytest.skip(NUMPY_ARITH_SKIP.format(targets=targets or "its baseline only"))
     published = Manifest.load(d.published_manifest)
     builder = get_builder(cfg["builder"])
     spec = builder.plan(cfg, BuildContext(cache_dir=tmp_path))[0]
@@ -77,6 +99,17 @@ def test_first_shard_of_the_million_trajectory_corpus_reproduces(dataset_id: str
     assert first["rows"] == len(data)
     assert sha256_file(tmp_path / "first.parquet") == first["sha256"]
     assert json.loads(data.params[0])["kind"] == cfg["builder"]  # "rkhs" or "rkhs-mech"
+
+
+def test_rkhs_control_v1_and_v2_are_the_same_generator_in_two_arithmetics() -> None:
+    """v2 changed the arithmetic only: v1's manifest config plus ``arith: portable`` is v2's config."""
+    v1, v2 = resolve("rkhs-control@v1"), resolve("rkhs-control@v2")
+    assert "arith" not in v1.config["generator"] and v2.config["generator"]["arith"] == "portable"
+    g1 = {**v1.config["generator"], "arith": "portable"}
+    assert g1 == v2.config["generator"]
+    rest = ("schema", "splits", "seed", "shard_size", "builder")
+    assert {k: v1.config[k] for k in rest} == {k: v2.config[k] for k in rest}
+    assert v1.resolved_config("small")["splits"] == v2.resolved_config("small")["splits"]  # presets carry over
 
 
 def _protocol_presets() -> list[tuple[str, str]]:

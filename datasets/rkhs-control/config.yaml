@@ -1,7 +1,9 @@
 # rkhs-control: beyond the paper - RKHS vector fields f(x, u) driven by pink-noise and step inputs.
 # Every hyperparameter the paper leaves open is chosen here; the card (README.md) explains why.
+# v2 = v1's generator in the portable arithmetic (generator.arith), the same bytes on every CPU;
+# v1 (numpy's float32 SIMD arithmetic) is rebuilt from its own manifest (datasets/rkhs-control/v1/).
 id: rkhs-control
-version: v1
+version: v2
 builder: rkhs
 title: Synthetic trajectories of controlled vector fields f(x, u) sampled from an RBF-kernel RKHS on the joint (x, u) space
 source: generated
@@ -32,6 +34,7 @@ generator:
   n_bins: 10
   x_guard: 20.0        # divergence guard: |x| must stay below this
   batch: 4096
+  arith: portable      # correctly rounded operations only, sums in index order: CPU-independent bytes
   actions:             # the kernel acts on (x, u): support points also uniform in [u_min, u_max]^d_u
     u_min: -1.0
     u_max: 1.0

@@ -3,7 +3,8 @@
 A definition folder holds the card (``README.md`` with a Hugging Face YAML header), the current
 ``config.yaml`` and one ``vN/manifest.json`` per published version. A published version never
 changes: to rebuild an older version, its generator config is taken from its own manifest, not
-from the current ``config.yaml``.
+from the current ``config.yaml`` (only the presets, which a manifest does not store, come from the
+current config).
 
 Where definitions are found (all of these are searched together, so a lab's own rig never hides
 the standard datasets):
@@ -262,4 +263,8 @@ def resolve(spec: str) -> DatasetDef:
     cfg_old = dict(published["generator"]["config"])
     if published.get("upstream"):  # stored once, at the top level of the manifest
         cfg_old["upstream"] = published["upstream"]
+    if "presets" not in cfg_old and cfg.get("presets"):
+        # a manifest stores the resolved config, without presets: an older version takes the current
+        # config's presets (sizes: splits, shard_size), so `NAME@v1 --preset small` still resolves
+        cfg_old["presets"] = copy.deepcopy(cfg["presets"])
     return DatasetDef(id=name, version=version, folder=folder, config=cfg_old)

@@ -11,6 +11,13 @@ Everything here is batched over trajectories: ``support [B, n, d_in]``, ``alpha 
 one lengthscale per trajectory. A trajectory of a lower dimension lives in the leading
 coordinates of a zero-padded array: its padded support coordinates and state start at zero and
 its padded α rows are zero, so the padding never moves and never changes a kernel value.
+
+Two arithmetics (the generator's ``arith``, docs/design.md "Reproducible across CPUs"):
+`rbf_gram` / `rkhs_norms` / `evaluate` are the ``numpy`` one that made the v1 corpora (float32,
+numpy's SIMD ``exp`` and ``einsum``; the one dot product that went through BLAS is summed in the
+order of the kernel that made the published bytes, `portable_math.dot_sgemv_skylakex`), and
+`rkhs_norms_portable` / `evaluate_portable` the ``portable`` one (float64 inside, correctly
+rounded operations only, every sum in index order): the same bits on every CPU.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from dynfm.systems.base import register_simulator
+from dynfm.systems.portable_math import dot_sgemv_skylakex, exp_f64
 
 
 def rbf_gram(a: np.ndarray, b: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:
@@ -55,7 +63,7 @@ def evaluate(
     """
     if s_sq is None:
         s_sq = (support * support).sum(-1)
-    sq = np.matmul(support, z[:, :, None])[:, :, 0]
+    sq = _support_dot(support, z)
     sq *= -2.0
     sq += s_sq
     sq += (z * z).sum(-1, keepdims=True)
@@ -66,6 +74,79 @@ def evaluate(
     out = np.einsum("bn,bin->bi", sq, alpha)
     if sigma2 != 1.0:
         out *= sigma2
+    return out
+
+
+def _support_dot(support: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``s_j · z`` per support point: ``[B, n]``, summed as the v1 corpora were.
+
+    v1 computed it with ``np.matmul`` (OpenBLAS ``sgemv_t``), whose summation order depends on the
+    kernel OpenBLAS picks for the CPU; the published bytes are those of a Skylake-X (AVX-512) CPU.
+    For the shapes of the published corpora (float32, d_in = 4, or 5 with n a multiple of 16) that
+    order is reproduced explicitly, so the v1 bytes no longer depend on the BLAS kernel; any other
+    shape (a user's own config) keeps ``np.matmul``, and with it the kernel's order.
+    """
+    d_in, n = support.shape[2], support.shape[1]
+    if support.dtype == np.float32 and z.dtype == np.float32 and (d_in == 4 or (d_in == 5 and n % 16 == 0)):
+        return dot_sgemv_skylakex(support, z)
+    return np.matmul(support, z[:, :, None])[:, :, 0]
+
+
+def _sq_dist_portable(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``‖a_p − b_q‖²`` in float64 for ``a [B, p, d]``, ``b [B, q, d]`` → ``[B, p, q]``, summed over d in order."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    out = np.zeros((a.shape[0], a.shape[1], b.shape[1]), dtype=np.float64)
+    diff = np.empty_like(out)
+    for k in range(a.shape[2]):
+        np.subtract(a[:, :, None, k], b[:, None, :, k], out=diff)
+        diff *= diff
+        out += diff
+    return out
+
+
+def _kernel_portable(sq: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:
+    """``σ² exp(−sq / 2l²)`` in float64 with one lengthscale per leading row (`portable_math.exp_f64`)."""
+    ell = np.asarray(lengthscale, dtype=np.float64).reshape((-1,) + (1,) * (sq.ndim - 1))
+    arg = sq * (-0.5 / (ell * ell))
+    k = exp_f64(arg)
+    if sigma2 != 1.0:
+        k *= float(sigma2)
+    return k
+
+
+def rkhs_norms_portable(support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray, sigma2: float) -> np.ndarray:
+    """`rkhs_norms` in the ``portable`` arithmetic: ``sqrt(α_iᵀ K α_i)`` ``[B, d_x]`` in float64.
+
+    ``(K α_i)_j = Σ_m K_jm α_im`` and ``Σ_j α_ij (K α_i)_j`` are explicit loops in index order, so
+    no BLAS kernel and no einsum loop decides the summation order.
+    """
+    gram = _kernel_portable(_sq_dist_portable(support, support), lengthscale, sigma2)  # [B, n, n]
+    a = np.asarray(alpha, dtype=np.float64)  # [B, d_x, n]
+    n = gram.shape[1]
+    ka = gram[:, None, :, 0] * a[:, :, 0, None]  # [B, d_x, n]: (K α_i)_j, m = 0 first
+    for m in range(1, n):
+        ka += gram[:, None, :, m] * a[:, :, m, None]
+    quad = a[:, :, 0] * ka[:, :, 0]
+    for j in range(1, n):
+        quad += a[:, :, j] * ka[:, :, j]
+    return np.sqrt(np.maximum(quad, 0.0))
+
+
+def evaluate_portable(z: np.ndarray, support: np.ndarray, alpha: np.ndarray, lengthscale: np.ndarray,
+                      sigma2: float) -> np.ndarray:
+    """`evaluate` in the ``portable`` arithmetic: ``f(z) [B, d_x]`` in float64.
+
+    ``‖z − s_j‖²`` is summed over the coordinates directly (not expanded into a dot product), the
+    kernel is `portable_math.exp_f64`, and ``Σ_j α_ij k_j`` runs over the support points in
+    index order.
+    """
+    sq = _sq_dist_portable(z[:, None, :], support)[:, 0, :]  # [B, n]
+    k = _kernel_portable(sq, lengthscale, sigma2)
+    a = np.asarray(alpha, dtype=np.float64)
+    out = k[:, 0, None] * a[:, :, 0]
+    for j in range(1, k.shape[1]):
+        out += k[:, j, None] * a[:, :, j]
     return out
 
 

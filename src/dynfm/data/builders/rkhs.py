@@ -16,6 +16,12 @@ The paper's pipeline, step by step, vectorized over a batch of candidate traject
    keep everything, crowded bins are cut to the cap.
 
 Every shard holds exactly ``n`` rows and depends only on its seed.
+
+``generator.arith`` names the arithmetic (docs/design.md "Reproducible across CPUs"): ``numpy``
+(the default, what an absent field means: the v1 corpora) computes in float32 with numpy's SIMD
+``exp``, ``einsum``, FFT and pairwise sums; ``portable`` computes the field, the norms, the pink
+noise and the TV with correctly rounded operations only, every sum in index order
+(`dynfm.systems.portable_math`), so its bytes are the same on every CPU (``rkhs-control@v2``).
 """
 
 from __future__ import annotations
@@ -27,8 +33,11 @@ import numpy as np
 
 from dynfm.data.builders import BuildContext, ShardData, ShardSpec, as_range, register_builder
 from dynfm.data.trajectory import DataError
-from dynfm.systems.noise import pink_noise
-from dynfm.systems.rkhs import evaluate, rkhs_norms
+from dynfm.systems.noise import pink_noise, pink_noise_portable
+from dynfm.systems.portable_math import check_fp_environment
+from dynfm.systems.rkhs import evaluate, evaluate_portable, rkhs_norms, rkhs_norms_portable
+
+ARITHS = ("numpy", "portable")
 
 
 def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -94,6 +103,9 @@ def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
     g.setdefault("max_attempts_factor", 50)
     g.setdefault("oversample", 2.0)
     g.setdefault("actions", None)
+    g.setdefault("arith", "numpy")  # absent: the arithmetic that made the v1 corpora
+    if g["arith"] not in ARITHS:
+        raise DataError(f"{where}: generator.arith must be one of {list(ARITHS)}, got {g['arith']!r}")
     if g["actions"] is not None:
         a = g["actions"]
         for k in ("u_min", "u_max"):
@@ -105,11 +117,14 @@ def validate_generator(cfg: dict[str, Any]) -> dict[str, Any]:
     return g
 
 
-def _actions(rng: np.random.Generator, b: int, L: int, d_u: int, a: dict[str, Any]) -> np.ndarray:
+def _actions(
+    rng: np.random.Generator, b: int, L: int, d_u: int, a: dict[str, Any], portable: bool = False
+) -> np.ndarray:
     """Per trajectory either pink noise or a piecewise-constant step signal, inside [u_min, u_max]."""
     lo, hi = float(a["u_min"]), float(a["u_max"])
     mid, half = (lo + hi) / 2, (hi - lo) / 2
-    pink = np.clip(pink_noise(rng, b * d_u, L).reshape(b, d_u, L).transpose(0, 2, 1) * half / 2.5, -half, half)
+    noise = (pink_noise_portable if portable else pink_noise)(rng, b * d_u, L)
+    pink = np.clip(noise.reshape(b, d_u, L).transpose(0, 2, 1) * half / 2.5, -half, half)
     n_switch = rng.integers(1, 5, size=b)
     steps = np.empty((b, L, d_u))
     t = np.arange(L)
@@ -141,20 +156,35 @@ def simulate_batch(
     sigma2 = float(g["sigma2"])
     alpha = (rng.standard_normal((b, d_max, n)) * g["sigma_alpha"]).astype(np.float32) * mask[:, :, None]
     target = rng.uniform(g["norm_min"], g["norm_max"], size=(b, d_max)).astype(np.float32) * mask
-    norm = rkhs_norms(support, alpha, ell, sigma2)
+    portable = g.get("arith", "numpy") == "portable"
+    if portable:
+        check_fp_environment()
+        norm = rkhs_norms_portable(support, alpha, ell, sigma2).astype(np.float32)
+    else:
+        norm = rkhs_norms(support, alpha, ell, sigma2)
     alpha *= (target / np.where(norm > 0, norm, 1.0))[:, :, None]
     # time-major buffer: each step reads and writes one contiguous [b, d] slab
     xt = np.zeros((L, b, d_max), dtype=np.float32)
     xt[0] = rng.uniform(g["x_min"], g["x_max"], size=(b, d_max)).astype(np.float32) * mask
-    u = _actions(rng, b, L, d_u, g["actions"]) if ctrl else np.zeros((b, L, d_u), np.float32)
+    u = _actions(rng, b, L, d_u, g["actions"], portable) if ctrl else np.zeros((b, L, d_u), np.float32)
     ut = np.ascontiguousarray(u.transpose(1, 0, 2))
-    s_sq = (support * support).sum(-1)
     dt = np.float32(g["dt"])
     guard = np.float32(g["x_guard"])
+    if portable:  # float64 copies once, not at every step
+        sup64, alpha64 = support.astype(np.float64), alpha.astype(np.float64)
+
+        def field(z: np.ndarray) -> np.ndarray:
+            return evaluate_portable(z, sup64, alpha64, ell, sigma2).astype(np.float32)
+    else:
+        s_sq = (support * support).sum(-1)
+
+        def field(z: np.ndarray) -> np.ndarray:
+            return evaluate(z, support, alpha, ell, sigma2, s_sq)
+
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(L - 1):
             z = np.concatenate([xt[k], ut[k]], axis=1) if ctrl else xt[k]
-            f = evaluate(z, support, alpha, ell, sigma2, s_sq)
+            f = field(z)
             f *= dt
             np.add(xt[k], f, out=xt[k + 1])
             # keep a diverging row finite (it is dropped below) so no overflow spreads
@@ -171,12 +201,27 @@ def total_variation(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(x, axis=1), axis=-1).sum(axis=1)
 
 
+def total_variation_portable(x: np.ndarray) -> np.ndarray:
+    """`total_variation` in float64 with every sum in index order (over d, then over k): ``[B]``."""
+    x = np.asarray(x, dtype=np.float64)
+    tv = np.zeros(x.shape[0])
+    for k in range(1, x.shape[1]):
+        diff = x[:, k, 0] - x[:, k - 1, 0]
+        sq = diff * diff
+        for j in range(1, x.shape[2]):
+            diff = x[:, k, j] - x[:, k - 1, j]
+            sq += diff * diff
+        tv += np.sqrt(sq)
+    return tv
+
+
 def tv_selection(x: np.ndarray, g: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """Step 4: the keep mask and each trajectory's TV."""
     c = int(g["context"])
-    tv = total_variation(x)
-    tv_ctx = total_variation(x[:, :c])
-    tv_pred = total_variation(x[:, c:])
+    tv_of = total_variation_portable if g.get("arith", "numpy") == "portable" else total_variation
+    tv = tv_of(x)
+    tv_ctx = tv_of(x[:, :c])
+    tv_pred = tv_of(x[:, c:])
     keep = (tv >= g["tv_min"]) & (tv <= g["tv_max"]) & (np.abs(tv_ctx - tv_pred) <= g["tv_delta"])
     return keep, tv
 
