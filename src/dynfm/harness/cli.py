@@ -115,8 +115,31 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_simulation(args: argparse.Namespace) -> int:
+    """Print the simulation-RMSE table of a protocol's records; ``--cards`` writes each dataset's rows
+    into its card's generated block (so the card's figures are copied by code, never by hand)."""
+    from dynfm.data.registry import resolve
+    from dynfm.harness import simulation
+    from dynfm.harness.results_file import load_results
+    from dynfm.markdown_block import replace_block
+
+    protocol = load_protocol(args.protocol)
+    df = load_results(args.results_dir)
+    print(simulation.simulation_table(df, protocol.name))
+    if args.cards:
+        for d in protocol.datasets:
+            if d.simulation is None:
+                continue
+            card = resolve(d.id).folder / "README.md"
+            changed = replace_block(
+                card, simulation.CARD_BEGIN, simulation.CARD_END, simulation.simulation_table(df, protocol.name, d.id)
+            )
+            print(f"{card}: {'updated' if changed else 'unchanged'}", file=sys.stderr)
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``run`` and ``plan`` to ``dynfm bench``."""
+    """Add ``run``, ``plan`` and ``simulation`` to ``dynfm bench``."""
 
     protos = " | ".join(builtin_protocols())
     pl = subparsers.add_parser(
@@ -186,3 +209,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--retry-failed", action="store_true", help="drop failed records and run them again")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+
+    ps = subparsers.add_parser(
+        "simulation",
+        help="the field's free-run simulation RMSE of a protocol's records, as a table",
+        description=cmd_simulation.__doc__,
+    )
+    ps.add_argument("--protocol", default="sysid-steps", help=f"{protos} | path/to/protocol.yaml (default sysid-steps)")
+    ps.add_argument("--results-dir", default="leaderboard/results", help="the results folders to read")
+    ps.add_argument("--cards", action="store_true", help="write each dataset's rows into its card's generated block")
+    ps.set_defaults(func=cmd_simulation)

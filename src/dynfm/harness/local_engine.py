@@ -24,7 +24,7 @@ import numpy as np
 
 from dynfm.harness.model_spec import ModelSpec, resolve_model
 from dynfm.harness.protocol import Protocol
-from dynfm.harness.run_cell import Outcome, fit_predict, record_of, short_traceback
+from dynfm.harness.run_cell import PROGRESS_EVENTS, Outcome, fit_predict, record_of, short_traceback
 from dynfm.harness.run_data import Cell, DataCache, RunData
 
 
@@ -100,7 +100,9 @@ def run_local(
                 on_start(cell)
                 data = cache.run_data(protocol, cell, zero_shot=zero_shot)
                 # the child gets the shape of the truth, never its values (a zero-stride NaN view)
-                blind = dataclasses.replace(data, x_future=np.broadcast_to(np.float32(np.nan), data.x_future.shape))
+                blind = dataclasses.replace(
+                    data, x_future=np.broadcast_to(np.float32(np.nan), data.x_future.shape), simulation_truth=None
+                )
                 parent_conn, child_conn = ctx.Pipe(duplex=False)
                 proc = ctx.Process(
                     target=_child_entry,
@@ -133,7 +135,7 @@ def run_local(
                         if msg[0] == "fit_done":
                             job.phase = "predict"
                             job.deadline = now + protocol.predict_timeout_s
-                        else:
+                        elif msg[0] not in PROGRESS_EVENTS:
                             finished = True
                 elif now >= job.deadline:
                     limit = protocol.fit_timeout_s if job.phase == "fit" else protocol.predict_timeout_s

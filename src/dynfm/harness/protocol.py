@@ -34,6 +34,9 @@ File format (every field is checked; an error names the file and the field)::
                                   # (or {id: NAME@vN, preset: small}); fractions, repeats and
                                   # splits.train / splits.val then refer to that dataset
         dt_tolerance: 0.02        # optional, transfer only: relative tolerance on the sample time
+        simulation: {unit: mV, scale: 1000}   # optional: also score free-run simulation RMSE over
+                                  # the whole test record, in unit = scale x the data's units
+                                  # (dynfm.harness.simulation; the test split must be one record)
     budgets:                      # per model name: kwargs passed to the model's constructor
       fnn: {max_epochs: 5, max_seconds: 30}
       "*": {}                     # any other model
@@ -74,7 +77,10 @@ TOP_FIELDS = {
     "datasets",
     "budgets",
 }
-DATASET_FIELDS = {"id", "preset", "fractions", "max_test_windows", "splits", "train_on", "dt_tolerance"}
+DATASET_FIELDS = {
+    "id", "preset", "fractions", "max_test_windows", "splits", "train_on", "dt_tolerance", "simulation"
+}
+SIMULATION_FIELDS = {"unit", "scale"}
 TRAIN_ON_FIELDS = {"id", "preset"}
 DEFAULT_DT_TOLERANCE = 0.02  # relative: 2 % of the sample time (a logged 50 Hz rig jitters well below that)
 SCHEMA_FIELDS = ("d_x", "d_u", "state_names", "state_units", "action_names", "action_units")
@@ -101,6 +107,7 @@ class DatasetEntry:
     train_id: str | None = None  # transfer: the dataset trained and validated on (None: ``id`` itself)
     train_preset: str | None = None
     dt_tolerance: float = DEFAULT_DT_TOLERANCE
+    simulation: tuple[str, float] | None = None  # (unit, scale) of the free-run simulation RMSE
 
     @property
     def custom_splits(self) -> bool:
@@ -253,7 +260,25 @@ def _canonical_entry(d: DatasetEntry) -> dict[str, Any]:
     if d.transfer:  # absent otherwise, so protocols without transfer keep their hash
         out["train_on"] = {"id": d.train_id, "preset": d.train_preset}
         out["dt_tolerance"] = d.dt_tolerance
+    if d.simulation is not None:  # absent otherwise, so protocols without it keep their hash
+        out["simulation"] = {"unit": d.simulation[0], "scale": d.simulation[1]}
     return out
+
+
+def _simulation(raw: Any, where: str, fld: str) -> tuple[str, float] | None:
+    """``simulation: {unit, scale}`` of a dataset entry: the unit the simulation RMSE is reported in
+    and its factor from the data's units (1000 for mV of a dataset in V)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) != SIMULATION_FIELDS:
+        raise field_error(where, f"{fld}.simulation", f"must be a mapping {{unit, scale}}, got {raw!r}")
+    unit = raw["unit"]
+    if not isinstance(unit, str) or not unit.strip():
+        raise field_error(where, f"{fld}.simulation.unit", f"must be a unit name, got {unit!r}")
+    scale = _num(raw["scale"], where, f"{fld}.simulation.scale")
+    if scale <= 0:
+        raise field_error(where, f"{fld}.simulation.scale", f"must be > 0, got {scale!r}")
+    return unit, scale
 
 
 def _train_on(d: dict[str, Any], where: str, fld: str) -> tuple[str | None, str | None, float]:
@@ -345,6 +370,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
             mtw = _int(d, "max_test_windows", where + f" {fld}", minimum=1)
         roles = _splits(d.get("splits"), where, f"{fld}.splits")
         train_id, train_preset, dt_tol = _train_on(d, where, fld)
+        sim = _simulation(d.get("simulation"), where, fld)
         if roles[0] != "train" and fr not in ((), (1.0,)):
             raise field_error(
                 where,
@@ -363,6 +389,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
                 train_id=train_id,
                 train_preset=train_preset,
                 dt_tolerance=dt_tol,
+                simulation=sim,
             )
         )
     keys = [d.key for d in datasets]

@@ -26,13 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from dynfm.harness import metrics
+from dynfm.harness import metrics, simulation
 from dynfm.harness.model_spec import ModelSpec, ModelSpecError, resolve_model
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.run_data import Cell, RunData
 from dynfm.version import __version__
 
 STATUSES = ("ok", "failed", "not_applicable")
+# events of `fit_predict` that a run sends before its final one
+PROGRESS_EVENTS = ("fit_done", "simulation")
 
 
 _HOST_CPU: str | None = None
@@ -161,6 +163,8 @@ def fit_predict(
                 )
             out[s:e] = metrics.check_prediction(arr, (e - s, m, d_x))
         predict_s = time.perf_counter() - t0
+        if data.simulation is not None:  # the field's free-run simulation of the whole test record
+            emit("simulation", simulation.simulate(model.predict, data.simulation, data.x_ctx.shape[1], m))
         ckpt_sha = getattr(model, "checkpoint_sha256", None)
         emit("result", out, predict_s, count_params(model) or n_params, gpu_name(), ckpt_sha)
     except BaseException as exc:  # noqa: BLE001 - the run fails, the matrix goes on
@@ -250,6 +254,7 @@ class Outcome:
     fit_s: float | None = None
     n_params: int | None = None
     fit_info: dict[str, Any] | None = None
+    simulation: dict[str, Any] | None = None  # what `simulation.simulate` returned in the model's process
     final: tuple | None = None
 
     def add(self, *event: Any) -> None:
@@ -257,6 +262,8 @@ class Outcome:
         if event[0] == "fit_done":
             self.fit_s, self.n_params = event[1], event[2]
             self.fit_info = event[3] if len(event) > 3 else None
+        elif event[0] == "simulation":
+            self.simulation = event[1]
         else:
             self.final = event
 
@@ -284,6 +291,9 @@ def record_of(
         rec["checkpoint_sha256"] = ckpt_sha  # the pretrained weights the run used (or started from)
     if outcome.fit_info:
         rec["fit"] = outcome.fit_info  # steps planned and run, peak lr, what stopped the fit
+    if data.simulation_truth is not None and cell.dataset.simulation is not None:
+        unit, scale = cell.dataset.simulation
+        rec["simulation"] = simulation.score(outcome.simulation, data.simulation_truth, protocol.c, unit, scale)
     return rec
 
 

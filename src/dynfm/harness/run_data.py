@@ -22,6 +22,7 @@ from dynfm.data import api, registry
 from dynfm.fileio import sha256_file
 from dynfm.harness.protocol import DatasetEntry, Protocol, ProtocolError
 from dynfm.harness.protocol_datasets import check_dt
+from dynfm.harness.simulation import SimulationInput, record_from_windows
 
 
 @dataclass
@@ -60,6 +61,10 @@ class RunData:
     sim_extra: dict[str, Any] | None = None
     # transfer entries: the manifest of the dataset trained on (``dataset_sha256`` is the test side)
     train_dataset_sha256: str | None = None
+    # entries with ``simulation``: the initial window and the inputs of the whole test record (the
+    # model's), and its measured states (the parent's only, like ``x_future``)
+    simulation: SimulationInput | None = None
+    simulation_truth: np.ndarray | None = None
 
 
 def default_loader(spec: str, split: str, **kw: Any) -> Any:
@@ -102,6 +107,7 @@ class DataCache:
         self.progress = progress
         self._splits: dict[tuple, Any] = {}
         self._manifests: dict[str, Any] = {}
+        self._records: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def _kw(self, d: DatasetEntry) -> dict[str, Any]:
         kw: dict[str, Any] = {"preset": d.preset} if d.preset else {}
@@ -154,6 +160,10 @@ class DataCache:
             src = d.train_source
             train_sha = manifest_sha256(train, src) if len(train) else current_dataset_sha256(src.id, src.preset)
         x_ctx, u_ctx, u_fut, x_fut = test.windows(protocol.c, protocol.m)
+        sim, sim_truth = None, None
+        if d.simulation is not None:
+            y_rec, u_rec = self.test_record(d)
+            sim, sim_truth = SimulationInput(x0=y_rec[: protocol.c].copy(), u=u_rec), y_rec
         n = len(test) if d.max_test_windows is None else min(len(test), d.max_test_windows)
         stats = getattr(test, "stats", None) or {}
         x_std = stats.get("x_std") or np.asarray(test.x, dtype=np.float64).reshape(-1, test.d_x).std(0).tolist()
@@ -170,7 +180,23 @@ class DataCache:
             x_std=list(x_std),
             dataset_sha256=manifest_sha256(test, d),
             train_dataset_sha256=train_sha,
+            simulation=sim,
+            simulation_truth=sim_truth,
         )
+
+    def test_record(self, d: DatasetEntry) -> tuple[np.ndarray, np.ndarray]:
+        """The whole test record (states, inputs) reassembled from every test window (once per dataset)."""
+        if d.key not in self._records:
+            test = self.split(d, d.test_split)
+            extra = getattr(test, "extra", {}) or {}
+            if "start_index" not in extra or "source_file" not in extra:
+                raise ProtocolError(
+                    f"{d.key}: field 'simulation' needs test windows with 'start_index' and 'source_file' columns"
+                )
+            self._records[d.key] = record_from_windows(
+                test.x, test.u, extra["start_index"], extra["source_file"], f"{d.key} split {d.test_split}"
+            )
+        return self._records[d.key]
 
     def check_transfer(self, protocol: Protocol, d: DatasetEntry) -> None:
         """The loaded sides of a transfer entry agree in d_x, d_u and (within tolerance) sample time.

@@ -101,6 +101,7 @@ _MODULES = {
     "cartpole-hw": "dynfm.data.builders.cartpole_hw",
     "cartpole-ip02": "dynfm.data.builders.cartpole_ip02",
     "recordings": "dynfm.data.builders.recordings",
+    "sysid-benchmark": "dynfm.data.builders.sysid_benchmark",
 }
 
 

@@ -40,7 +40,11 @@ class Table:
 
 
 def read_csv(path: Path, name: str | None = None) -> Table:
-    """A CSV run: leading ``#`` comment lines, one header line, then numeric rows."""
+    """A CSV run: leading ``#`` comment lines, one header line, then numeric rows.
+
+    Header names may be double-quoted (MATLAB's ``writetable`` exports, e.g. the nonlinearbenchmark.org
+    files ``"V1","V2",``); the quotes are not part of the name.
+    """
     name = name or str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -52,7 +56,7 @@ def read_csv(path: Path, name: str | None = None) -> Table:
         i += 1
     if i >= len(raw_lines):
         raise RefusedFile(f"{name}: no header line", "refused_unparseable")
-    header = [h.strip() for h in raw_lines[i].split(",")]
+    header = [h.strip().strip('"').strip() for h in raw_lines[i].split(",")]
     body = [(j + 1, s) for j, s in enumerate(raw_lines[i + 1 :], start=i + 1) if s.strip()]
     lines = np.array([j for j, _ in body], dtype=np.int64)
     rows = [s for _, s in body]

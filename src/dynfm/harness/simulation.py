@@ -1,0 +1,180 @@
+"""System identification's metric beside ours: free-run simulation RMSE over a whole test record.
+
+The field scores a model of a benchmark recording (Silverbox, Cascaded Tanks, …) by *simulation*:
+the model is given the measured input of the whole test record and its initial conditions, runs
+on its own outputs, and the RMS error of its output over the record is reported in the
+benchmark's units. A window predictor (``m`` steps from ``c`` steps of context) simulates by
+being applied repeatedly: it is started from the record's first ``c`` measured samples (the
+initial window, which is given and not scored), predicts the next ``m`` from the measured inputs,
+and each later window's context is its own previous predictions — never a measured output again.
+The last step is aligned to the record's end (its context is simulated as well), so every input
+fed is a measured one.
+
+The record is reassembled from the test split's windows by their ``start_index`` (a dataset built
+with ``cover_end`` has windows covering its test record whole). A model whose simulation does not
+reach the end (it returns NaN or inf, raises, or the run is stopped) is marked ``diverged`` or
+``failed`` with the sample it reached: never scored as zero.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+SIM_STATUSES = ("ok", "diverged", "failed")
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+class RecordError(ValueError):
+    """Windows that do not make one contiguous, consistent record."""
+
+
+@dataclass(frozen=True)
+class SimulationInput:
+    """What the model sees: the initial window's measured states and the whole record's inputs."""
+
+    x0: np.ndarray  # [c, d_x]
+    u: np.ndarray  # [N, d_u]
+
+
+def record_from_windows(
+    x: np.ndarray, u: np.ndarray, starts: np.ndarray, sources: Any, where: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(states [N, d_x], inputs [N, d_u])`` of the record the windows ``[n, L, ·]`` were cut from.
+
+    The windows must come from one file and overlap or touch (no sample of the record missing);
+    where they overlap they must agree — else the split is not one record and `RecordError` says
+    which window breaks it.
+    """
+    starts = np.asarray(starts, dtype=np.int64)
+    if len(starts) == 0:
+        raise RecordError(f"{where}: no test window to reassemble the record from")
+    names = sorted({str(s) for s in np.asarray(sources, dtype=object)})
+    if len(names) != 1:
+        raise RecordError(f"{where}: the test windows come from {len(names)} files {names[:3]}, not one record")
+    order = np.argsort(starts, kind="stable")
+    first = int(starts[order[0]])
+    length = x.shape[1]
+    n = int(starts[order[-1]]) + length - first
+    y_rec = np.full((n, x.shape[2]), np.nan)
+    u_rec = np.full((n, u.shape[2]), np.nan)
+    end = 0
+    for i in order:
+        a = int(starts[i]) - first
+        if a > end:
+            raise RecordError(f"{where}: samples {first + end}..{first + a - 1} of the record are in no test window")
+        for rec, win, name in ((y_rec, x[i], "states"), (u_rec, u[i], "inputs")):
+            seen = rec[a:end] if a < end else rec[:0]
+            if seen.size and not np.allclose(seen, win[: len(seen)], rtol=0, atol=1e-6):
+                raise RecordError(f"{where}: test window at start_index {int(starts[i])} disagrees on its {name}")
+            rec[a : a + length] = win
+        end = max(end, a + length)
+    return y_rec, u_rec
+
+
+def free_run(
+    predict: Callable[[np.ndarray, np.ndarray, np.ndarray], Any], sim: SimulationInput, c: int, m: int
+) -> tuple[np.ndarray, int]:
+    """The simulated states ``[N, d_x]`` and how many samples were reached (``N`` when it completed).
+
+    Samples past the reached one are NaN: a prediction that is not finite stops the run there.
+    """
+    u = np.asarray(sim.u, dtype=np.float32)
+    n, d_x = len(u), sim.x0.shape[1]
+    if n < c + m:
+        raise RecordError(f"the record has {n} samples, fewer than c + m = {c + m}")
+    y = np.full((n, d_x), np.nan, dtype=np.float64)
+    y[:c] = sim.x0
+    k = c
+    while k < n:
+        a = min(k, n - m)  # the last window ends on the record's last sample
+        ctx = y[a - c : a][None].astype(np.float32)
+        pred = np.asarray(predict(ctx, u[None, a - c : a], u[None, a : a + m]), dtype=np.float64)
+        if pred.shape != (1, m, d_x):
+            raise ValueError(f"predict returned shape {pred.shape} in the simulation, expected [1, {m}, {d_x}]")
+        new = pred[0, k - a :]
+        bad = ~(np.abs(new) < _F32_MAX).all(1)  # NaN, inf, or too large for the next float32 context
+        if bad.any():
+            stop = int(np.argmax(bad))
+            y[k : k + stop] = new[:stop]
+            return y, k + stop
+        y[k : a + m] = new
+        k = a + m
+    return y, n
+
+
+def simulate(predict: Callable[..., Any], sim: SimulationInput, c: int, m: int) -> dict[str, Any]:
+    """Run `free_run` in the model's process; what the parent scores (``states``) or why it could not."""
+    t0 = time.perf_counter()
+    try:
+        y, reached = free_run(predict, sim, c, m)
+    except Exception as exc:  # noqa: BLE001 - a model that cannot simulate is marked, the run goes on
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500], "seconds": time.perf_counter() - t0}
+    out: dict[str, Any] = {"states": y, "reached": reached, "seconds": time.perf_counter() - t0}
+    out["status"] = "ok" if reached == len(y) else "diverged"
+    return out
+
+
+def score(result: dict[str, Any] | None, truth: np.ndarray, c: int, unit: str, scale: float) -> dict[str, Any]:
+    """The record's ``simulation`` field: RMSE over samples ``c..N`` in ``unit`` (= scale × data units)."""
+    n = len(truth)
+    base: dict[str, Any] = {"unit": unit, "samples": n - c, "initial_samples": c, "rmse": None}
+    if result is None:
+        return {**base, "status": "failed", "error": "the run ended before its simulation"}
+    if result["status"] == "failed":
+        return {**base, "status": "failed", "error": result["error"]}
+    secs = round(float(result["seconds"]), 4)
+    if result["status"] == "diverged":
+        reached = int(result["reached"])
+        return {
+            **base, "status": "diverged", "reached": reached, "seconds": secs,
+            "error": f"the prediction is not finite from sample {reached} of {n}: not scored",
+        }
+    err = np.asarray(result["states"], dtype=np.float64)[c:] - np.asarray(truth, dtype=np.float64)[c:]
+    rmse = float(np.sqrt(np.mean(np.sum(err * err, axis=1)))) * float(scale)
+    if not np.isfinite(rmse):
+        return {**base, "status": "diverged", "reached": n, "seconds": secs, "error": "the simulated error overflows"}
+    return {**base, "status": "ok", "rmse": float(f"{rmse:.6g}"), "seconds": secs}
+
+
+# ----------------------------------------------------------------------------- the table
+CARD_BEGIN = "<!-- simulation-rmse:begin (generated by `dynfm bench simulation --cards`) -->"
+CARD_END = "<!-- simulation-rmse:end -->"
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.2e}"
+
+
+def simulation_table(df: Any, protocol: str, dataset: str | None = None) -> str:
+    """Markdown table of the ``simulation`` field of a protocol's records (`results_file.load_results`).
+
+    One row per dataset, model and fraction: the runs, the median simulation RMSE over the repeats
+    with its range, and how many runs were not simulated to the end (``diverged``/``failed``: never
+    counted as a score). The window metric's median MSE is beside it."""
+    rows = df[(df["protocol"] == protocol) & (df["status"] == "ok")] if len(df) else df
+    if dataset is not None and len(rows):
+        rows = rows[rows["dataset"] == dataset]
+    if not len(rows) or "simulation" not in rows:
+        return f"(no record of protocol {protocol} has a simulation field)"
+    out = [
+        "| dataset | model | fraction | runs | simulation RMSE, median [min, max] | not simulated "
+        "| window MSE, median |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    rows = rows[rows["simulation"].map(lambda s: isinstance(s, dict))]
+    for (ds, model, frac), g in sorted(rows.groupby(["dataset", "model", "fraction"]), key=lambda kv: kv[0]):
+        sims = list(g["simulation"])
+        unit = sims[0]["unit"]
+        ok = np.array([s["rmse"] for s in sims if s["status"] == "ok"], dtype=np.float64)
+        rmse = f"{_fmt(float(np.median(ok)))} [{_fmt(ok.min())}, {_fmt(ok.max())}] {unit}" if ok.size else "—"
+        bad = len(sims) - ok.size
+        out.append(
+            f"| {ds} | {model} | {frac:g} | {len(sims)} | {rmse} | {bad or ''} | "
+            f"{_fmt(float(np.median(g['mse'].astype(float))))} |"
+        )
+    return "\n".join(out)
