@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from dynfm.control.report import build_report, markdown, spearman
 
@@ -63,3 +66,32 @@ def test_a_swingup_report_names_its_task_and_leaves_an_undefined_rho_unmeasured(
     assert spearman(rows, "steps")[0] is None  # constant: no ρ, and no warning turned into a number
     assert "median steps kept: not measured" in md
     assert build_report(rows, tmp_path)["files"]
+
+
+def test_cost_vs_mse_keeps_the_oracle_off_the_axis_and_prints_the_tables_rho(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The oracle's MSE (~1e-13) would squeeze every other point into one spot: it is a line at its
+    cost, as is the LQR's; no label per point (they piled up); the title's ρ is the table line's."""
+    from dynfm.control import report
+
+    kept: list[Any] = []
+    monkeypatch.setattr(report, "_save_fig", lambda fig, path: kept.append(fig))
+    rows = [rec("oracle", 7e-14, 0.1, 1.0), rec("lqr", None, 0.04, 1.0, "lqr")]
+    runs = (("fnn", (1.3, 0.8, 0.5), (0.7, 0.6, 1.3)), ("fnn-paper", (3.5, 2.9, 5.6), (0.6, 0.7, 0.6)))
+    for model, mses, costs in runs:
+        for f, mse, cost in zip((0.02, 0.1, 1.0), mses, costs, strict=True):
+            rows.append({**rec(model, mse, cost, 0.0), "kind": "from-scratch", "fraction": f})
+    assert report.plot_cost_vs_mse(rows, tmp_path / "c.png")
+    (fig,) = kept
+    ax = fig.axes[0]
+    assert ax.get_xlim()[0] > 1e-2, "the oracle's 7e-14 does not stretch the axis"
+    assert not ax.texts, "no label per point"
+    level = {round(float(ln.get_ydata()[0]), 6) for ln in ax.get_lines() if list(ln.get_xdata()) == [0, 1]}
+    assert level == {0.1, 0.04}  # the oracle and the LQR: horizontal lines at their cost
+    rho, p, n = spearman(rows)
+    assert n == 7 and f"Spearman {report.rho_value(rho, p)} over 7 MPC rows" in ax.get_title()
+    assert f"{report.rho_value(rho, p)}." in report.correlation_line(rows)  # the same number, the same format
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "MPC(fnn) 2%, 10%, 100%" in legend and any(t.startswith("MPC(oracle): cost 0.1 (open-loop MSE 7e-14")
+                                                       for t in legend)

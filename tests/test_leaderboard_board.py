@@ -268,6 +268,74 @@ def test_trajectory_legend_is_outside_every_panel(figures: list[Any], tmp_path: 
     assert "protocol quick" in fig._suptitle.get_text()
 
 
+def _lab(colour: str) -> Any:
+    """CIE L*a*b* of an sRGB colour (D65): where a Euclidean distance is what the eye sees."""
+    import matplotlib.colors as mc
+    import numpy as np
+
+    rgb = np.array(mc.to_rgb(colour))
+    lin = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]]) @ lin
+    xyz = xyz / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > (6 / 29) ** 3, np.cbrt(xyz), xyz / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+
+def test_the_paper_baselines_read_as_their_family_and_apart_from_ours() -> None:
+    for ours, paper in (("fnn", "fnn-paper"), ("lr", "lr-paper")):
+        a, b = plots.style(ours), plots.style(paper)
+        assert a.marker == b.marker, "one family, one marker"
+        assert a.filled and not b.filled and a.ls == "-" and b.ls != "-", "ours filled and solid, the paper's hollow"
+        assert b.marker_kw()["mfc"] == "white" and a.marker_kw()["mfc"] == a.color
+    zero_shot = ["fm-pre", "fm-pre-mech", "fm-pre-mech-bounded", "fm-pre-r1", "fm-pre-control"]
+    assert len({plots.style(m).marker for m in zero_shot}) == len(zero_shot), "side by side at 0 %: other shapes"
+    refs = [m for m in BUILTINS if catalog.builtin_class(m).kind == "reference"]
+    assert refs and all(plots.style(m).reference and not plots.style(m).marker for m in refs)
+
+
+def test_models_that_share_a_board_differ_in_colour_at_a_glance() -> None:
+    """The models drawn as points on each committed protocol's plots: every pair at least ΔE 25 apart
+    (the former palette had fnn-paper and lr-paper at 17.5, fm-pre-mech and its bounded variant at 17.7)."""
+    import numpy as np
+
+    points = {m for m in BUILTINS if not plots.style(m).reference}  # the references are lines, never points
+    drawn: dict[str, set[str]] = {}
+    for path in sorted((REPO / "leaderboard" / "results").glob("*/results.jsonl")):
+        for line in path.read_text().splitlines():
+            r = json.loads(line)
+            if r.get("status") == "ok" and r.get("model") in points:
+                drawn.setdefault(str(r["protocol"]), set()).add(r["model"])
+    assert "quick-steps" in drawn and {"fnn", "fnn-paper", "lr", "lr-paper"} <= drawn["quick-steps"]
+    for proto, models in drawn.items():
+        ms = sorted(models)
+        for i, a in enumerate(ms):
+            for b in ms[i + 1:]:
+                de = float(np.linalg.norm(_lab(plots.color(a)) - _lab(plots.color(b))))
+                assert de >= 25, f"{proto}: {a} and {b} are only ΔE {de:.1f} apart"
+
+
+def test_mse_range_references_are_lines_and_zero_shot_points_stand_apart(figures: list[Any], tmp_path: Path) -> None:
+    import numpy as np
+
+    entries = [*ENTRIES, _e("persistence", 0.0, 7.0, 7.0, 7.0, "reference", 1),
+               _e("parrot", 0.0, 9.0, 9.0, 9.0, "reference", 1), _e("fm-pre-mech", 0.0, 1.9, 1.9, 1.9, "zero-shot", 1),
+               _e("fnn-paper", 0.02, 0.006, 0.004, 0.01)]
+    plots.mse_range_plot(entries, "quick", "cartpole-fixed-zero@v1", tmp_path / "x.png", repeats=3)
+    (fig,) = figures
+    ax = fig.axes[0]
+    for value in (7.0, 9.0):  # a horizontal line across the axes (axhline: x from 0 to 1 in axes units)
+        lines = [ln for ln in ax.get_lines() if list(ln.get_ydata()) == [value, value]]
+        assert len(lines) == 1 and list(lines[0].get_xdata()) == [0, 1] and lines[0].get_marker() in ("", "None")
+    points = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 1]
+    assert not [p for p in points if p.get_ydata()[0] in (7.0, 9.0)], "a reference is no point among the models"
+    at_zero = sorted(float(p.get_xdata()[0]) for p in points if abs(float(p.get_xdata()[0])) < 0.5)
+    assert len(at_zero) == 2 and np.diff(at_zero).min() > 0.1  # fm-pre and fm-pre-mech: apart, not stacked
+    hollow = [p for p in points if p.get_markerfacecolor() == "white"]
+    assert [p.get_color() for p in hollow] == [plots.color("fnn-paper")]
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert texts.index("fnn-paper") < texts.index("persistence (7)")  # the models, then the references
+
+
 # ----------------------------------------------------------------------------- transfer protocols
 def test_transfer_columns_get_their_own_heading_and_their_training_manifest_is_checked(
     tmp_path: Path, home: Path, capsys: pytest.CaptureFixture  # noqa: F811 - the fixture

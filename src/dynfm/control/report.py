@@ -31,6 +31,8 @@ import numpy as np
 
 from dynfm.control.protocol import load_control_protocol
 from dynfm.fileio import atomic_write_bytes
+from dynfm.plots.styles import Style, floors, style
+from dynfm.plots.styles import order as style_order
 
 # (open-loop protocol, model, dataset key ``id@vN[+preset]``, fraction rounded to 6 places) → median MSE
 OpenLoopBoard = Mapping[tuple[str, str, str, float], float]
@@ -184,14 +186,21 @@ def _steps_kept(rec: dict[str, Any]) -> str:
     return str(int(np.median(steps))) if steps else ""
 
 
+def rho_value(rho: float | None, p: float | None) -> str | None:
+    """``ρ = -0.055 (p = 0.787)``, or None where ρ was not measured: the one format of the table's
+    line and the plot's title (what the README quotes is what the figure shows)."""
+    if rho is None or p is None or math.isnan(rho):
+        return None
+    return f"ρ = {rho:.3f} (p = {p:.3g})"
+
+
 def correlation_line(records: list[dict[str, Any]]) -> str:
     """The Spearman lines under the table: measured, or why not."""
     out = []
     for of, what in (("cost", "mean closed-loop cost"), ("steps", "median steps kept")):
         rho, p, n = spearman(records, of)
-        if rho is not None and not math.isnan(rho):
-            out.append(f"Spearman rank correlation of open-loop MSE (val) and {what} over {n} MPC rows: "
-                       f"ρ = {rho:.3f} (p = {p:.3g}).")
+        if (value := rho_value(rho, p)) is not None:
+            out.append(f"Spearman rank correlation of open-loop MSE (val) and {what} over {n} MPC rows: {value}.")
         else:
             out.append(f"Spearman rank correlation of open-loop MSE (val) and {what}: not measured ({n} MPC rows "
                        "with both numbers; it needs >= 3 and some spread).")
@@ -233,35 +242,82 @@ def _save_fig(fig: Any, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def plot_cost_vs_mse(records: list[dict[str, Any]], path: Path) -> bool:
-    """Closed-loop cost against open-loop MSE per MPC row (log-log), ρ in the title; False if nothing to plot."""
-    pts = cost_mse_points(records)
-    if not pts:
-        return False
+def _pyplot() -> Any:
     import matplotlib  # local: heavy, and the Agg backend must be set before pyplot is imported
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+LQR_STYLE = Style("#000000", "", ls="-", reference=True)  # no model: drawn as a line, never a point
+SIZES = {0.0: 7.5, 0.02: 5.5, 0.1: 8.0, 1.0: 10.5}  # marker size by fraction: more data, a larger marker
+
+
+def _size(fraction: float) -> float:
+    return SIZES.get(round(fraction, 6), 6.5)
+
+
+def plot_cost_vs_mse(records: list[dict[str, Any]], path: Path) -> bool:
+    """Closed-loop cost against open-loop MSE per MPC row (log-log), ρ in the title; False if nothing to plot.
+
+    Each model keeps its board look (`dynfm.plots.styles`) and its fractions are joined in order
+    (2 → 10 → 100 %, the marker growing with the data) instead of a label per point, which piled
+    up where the models bunch. A row far left of every other (the oracle: MSE ~1e-13, `floors`)
+    would squeeze the rest into one spot: it is a horizontal line at its cost, named with its MSE,
+    and still counted in ρ; the LQR (no model, no MSE) is a line at its cost too."""
+    ok = [r for r in records if r.get("status") == "ok" and isinstance(r.get("mean_cost"), (int, float))]
+    pts = [(r, mse) for r in ok if (mse := _open_loop_mse(r)) is not None]
+    if not pts:
+        return False
+    plt = _pyplot()
+    from matplotlib.lines import Line2D  # local, as pyplot
+
     rho, p, n = spearman(records)
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for lab, mse, cost in pts:
-        ax.scatter(max(mse, 1e-16), cost, s=30)
-        ax.annotate(lab, (max(mse, 1e-16), cost), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    far = floors({label(r): (mse, mse) for r, mse in pts}, {label(r): str(r.get("kind")) for r, _ in pts})
+    shown = [(r, mse) for r, mse in pts if label(r) not in far]
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    handles: list[Any] = []
+    models = style_order({str(r["model"]) for r, _ in shown})
+    for m in models:
+        rs = sorted(((r, mse) for r, mse in shown if r["model"] == m), key=lambda t: float(t[0].get("fraction", 0)))
+        st = style(m, reference=rs[0][0].get("kind") == "reference")
+        marker = st.marker or "h"  # a reference has a score here like any model: a point, in its own shape
+        xs, ys = [mse for _, mse in rs], [float(r["mean_cost"]) for r, _ in rs]
+        if len(rs) > 1:
+            ax.plot(xs, ys, color=st.color, ls=st.ls, lw=0.9, alpha=0.7, zorder=2)
+        for (r, _), x, y in zip(rs, xs, ys, strict=True):
+            ax.plot(x, y, zorder=3, **{**st.marker_kw(_size(float(r.get("fraction", 0)))), "marker": marker})
+        fr = ", ".join(f"{float(r.get('fraction', 0)):.0%}" for r, _ in rs)
+        handles.append(Line2D([], [], color=st.color, ls=st.ls if len(rs) > 1 else "none", lw=0.9, marker=marker,
+                              ms=6, mfc=st.color if st.filled else "white", mec=st.color, mew=1.2,
+                              label=f"MPC({m}) {fr}" if fr != "0%" else f"MPC({m})"))
+    lines = [(r, mse) for r, mse in pts if label(r) in far]
+    lines += [(r, None) for r in ok if r.get("controller") == "lqr"]
+    for r, mse in lines:
+        st = LQR_STYLE if mse is None else style(str(r["model"]), reference=True)
+        cost = float(r["mean_cost"])
+        ax.axhline(cost, color=st.color, ls=st.ls, lw=1.4, zorder=1)
+        what = "no model" if mse is None else f"open-loop MSE {mse:.2g}, left of the axis; counted in ρ"
+        handles.append(Line2D([], [], color=st.color, ls=st.ls, lw=1.4, label=f"{label(r)}: cost {cost:.3g} ({what})"))
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("open-loop MSE (validation windows, the same fit)")
     ax.set_ylabel(f"mean closed-loop cost ({task_words(records)})")
-    ax.set_title("cost vs MSE" + (f": Spearman ρ = {rho:.2f} over {n}" if rho is not None and not math.isnan(rho)
-                                  else f" ({n} points: ρ not measured)"))
+    value = rho_value(rho, p)
+    ax.set_title(f"{task_words(records)}: closed-loop cost against open-loop MSE\n"
+                 + (f"Spearman {value} over {n} MPC rows" if value else f"{n} MPC rows: ρ not measured"), fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
+    handles.append(Line2D([], [], ls="none", label="marker size: fraction of the data (larger: more)"))
+    ax.legend(handles=handles, fontsize=8, frameon=False, loc="center left", bbox_to_anchor=(1.01, 0.5))
     _save_fig(fig, path)
     plt.close(fig)
     return True
 
 
 def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
-    """Pole angle, cart position and force of episode 0, one line per controller."""
+    """Pole angle, cart position and force of episode 0, one line per controller (in its board look)."""
     chosen: dict[str, dict[str, Any]] = {}
     for r in records:
         if r.get("status") != "ok" or not r.get("example"):
@@ -272,26 +328,24 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
             chosen[key] = r
     if not chosen:
         return False
-    import matplotlib  # local: heavy, and the Agg backend must be set before pyplot is imported
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     far = 0.0
-    for key in sorted(chosen):
+    for key in style_order(chosen):
         r = chosen[key]
         ex = r["example"]
         x = np.asarray(ex["x"], dtype=float)
         u = np.asarray(ex["u"], dtype=float)
         t = np.arange(len(x)) * float(ex["dt"])
         lab = label(r)
+        st = LQR_STYLE if r.get("controller") == "lqr" else style(str(key), reference=r.get("kind") == "reference")
+        kw = {"color": st.color, "ls": st.ls, "lw": 1.6 if st.reference else 1.2, "label": lab}
         swing = r.get("task") == "swingup"  # |θ| from upright, wrapped: hanging reads 180°
         theta = np.abs((x[:, 2] + np.pi) % (2 * np.pi) - np.pi) if swing else x[:, 2]
-        axes[0].plot(t, np.degrees(theta), label=lab)
+        axes[0].plot(t, np.degrees(theta), **kw)
         far = max(far, float(np.abs(x[:, 0]).max()))
-        axes[1].plot(t, x[:, 0], label=lab)
-        axes[2].step(t[:-1], u, where="post", label=lab)
+        axes[1].plot(t, x[:, 0], **kw)
+        axes[2].step(t[:-1], u, where="post", **kw)
     axes[0].axhline(12, color="k", lw=0.5, ls="--")
     axes[0].axhline(-12, color="k", lw=0.5, ls="--")
     for lim in (2.4, -2.4):
@@ -303,7 +357,7 @@ def plot_trajectories(records: list[dict[str, Any]], path: Path) -> bool:
         axes[1].set_ylim(-6, 6)
     axes[2].set_ylabel("force (N)")
     axes[2].set_xlabel("time (s)")
-    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: over no line
     axes[0].set_title(f"{task_words(list(chosen.values()))}, episode 0 of each controller")
     _save_fig(fig, path)
     plt.close(fig)
