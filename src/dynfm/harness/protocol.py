@@ -76,6 +76,8 @@ TOP_FIELDS = {
     "timeouts",
     "datasets",
     "budgets",
+    "require_cost",
+    "ladder",
 }
 DATASET_FIELDS = {
     "id", "preset", "fractions", "max_test_windows", "splits", "train_on", "dt_tolerance", "simulation"
@@ -159,6 +161,10 @@ class Protocol:
     budgets: dict[str, dict[str, Any]] = field(hash=False)
     sha256: str = ""
     path: str = ""
+    # every ok record of a fit must carry the cost fields (docs/protocols.md, "Cost fields")
+    require_cost: bool = False
+    # a rung of a budget ladder: {"name": the ladder, "rung": 1, 2, …} (docs/protocols.md, "Budget ladders")
+    ladder: dict[str, Any] | None = field(default=None, hash=False)
 
     def dataset(self, key: str) -> DatasetEntry:
         for d in self.datasets:
@@ -403,6 +409,10 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         if not isinstance(k, str) or not isinstance(v, dict) or not all(isinstance(a, str) for a in v):
             raise field_error(where, f"budgets.{k}", f"must be a mapping of keyword arguments, got {v!r}")
 
+    require_cost = raw.get("require_cost", False)
+    if not isinstance(require_cost, bool):
+        raise field_error(where, "require_cost", f"must be true or false, got {require_cost!r}")
+    ladder = _ladder(raw.get("ladder"), budgets, where)
     canonical = {
         "name": name,
         "c": c,
@@ -417,6 +427,10 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         "datasets": [_canonical_entry(d) for d in datasets],
         "budgets": budgets,
     }
+    if require_cost:  # only where set, so the hash of every protocol without them stays what it was
+        canonical["require_cost"] = True
+    if ladder is not None:
+        canonical["ladder"] = ladder
     digest = hashlib.sha256(json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     return Protocol(
         name=name,
@@ -435,4 +449,34 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
         budgets={k: dict(v) for k, v in budgets.items()},
         sha256=digest,
         path=where,
+        require_cost=require_cost,
+        ladder=ladder,
     )
+
+
+# the budget options that count optimizer steps or epochs: a rung that sets one below 1 runs no step
+STEP_OPTIONS = ("steps", "max_steps", "max_epochs", "epochs")
+
+
+def _ladder(raw: Any, budgets: dict[str, Any], where: str) -> dict[str, Any] | None:
+    """``ladder: {name, rung}``: this protocol is one rung of a budget ladder; every budget of a rung
+    must allow at least one optimizer step (a rung without one measures nothing)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) != {"name", "rung"}:
+        raise field_error(where, "ladder", f"must be a mapping {{name, rung}}, got {raw!r}")
+    if not isinstance(raw["name"], str) or not NAME_RE.match(raw["name"]):
+        raise field_error(where, "ladder.name", f"must match {NAME_RE.pattern}, got {raw['name']!r}")
+    rung = raw["rung"]
+    if not isinstance(rung, int) or isinstance(rung, bool) or rung < 1:
+        raise field_error(where, "ladder.rung", f"must be an integer >= 1, got {rung!r}")
+    for model, opts in budgets.items():
+        for k in STEP_OPTIONS:
+            v = opts.get(k)
+            if v is not None and (not isinstance(v, (int, float)) or isinstance(v, bool) or v < 1):
+                raise field_error(
+                    where,
+                    f"budgets.{model}.{k}",
+                    f"ladder {raw['name']} rung {rung}: {k} = {v!r} leaves no optimizer step in the budget",
+                )
+    return {"name": raw["name"], "rung": rung}

@@ -30,6 +30,7 @@ from dynfm.harness import metrics, simulation
 from dynfm.harness.model_spec import ModelSpec, ModelSpecError, resolve_model
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.run_data import Cell, RunData
+from dynfm.training.cost import counted_flops, cpu_seconds
 from dynfm.version import __version__
 
 STATUSES = ("ok", "failed", "not_applicable")
@@ -135,16 +136,16 @@ def fit_predict(
             )
             return
         phase = "fit"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         model.fit(data.train, data.val, seed=seed)
-        fit_s = time.perf_counter() - t0
+        fit_s, fit_cpu = time.perf_counter() - t0, cpu_seconds() - c0
         n_params = count_params(model)
-        emit("fit_done", fit_s, n_params, model_fit_info(model))
+        emit("fit_done", fit_s, n_params, model_fit_info(model), fit_cpu)
         phase = "predict"
         needs_params = bool(getattr(model, "needs_params", False))
         b_total, m, d_x = data.x_future.shape
         out = np.empty((b_total, m, d_x), dtype=np.float32)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         for s in range(0, b_total, batch_size):
             e = min(b_total, s + batch_size)
             args = (data.x_ctx[s:e].copy(), data.u_ctx[s:e].copy(), data.u_future[s:e].copy())
@@ -162,13 +163,59 @@ def fit_predict(
                     f"expected [B, m, d_x] = [{e - s}, {m}, {d_x}]"
                 )
             out[s:e] = metrics.check_prediction(arr, (e - s, m, d_x))
-        predict_s = time.perf_counter() - t0
+        predict_s, predict_cpu = time.perf_counter() - t0, cpu_seconds() - c0
         if data.simulation is not None:  # the field's free-run simulation of the whole test record
             emit("simulation", simulation.simulate(model.predict, data.simulation, data.x_ctx.shape[1], m))
         ckpt_sha = getattr(model, "checkpoint_sha256", None)
-        emit("result", out, predict_s, count_params(model) or n_params, gpu_name(), ckpt_sha)
+        cost = {"predict_cpu_s": round(predict_cpu, 4), "predict_flops_per_window": predict_flops(model, data)}
+        torch = sys.modules.get("torch")
+        if torch is not None:
+            cost["threads"] = int(torch.get_num_threads())
+        emit("result", out, predict_s, count_params(model) or n_params, gpu_name(), ckpt_sha, cost)
     except BaseException as exc:  # noqa: BLE001 - the run fails, the matrix goes on
         emit("error", phase, short_traceback(exc))
+
+
+def predict_flops(model: Any, data: RunData) -> int | None:
+    """FLOPs of predicting one test window: the model's own formula where it gives one
+    (``predict_flops_per_window(c, m)``, for numpy models), else torch's count of a one-window
+    ``predict`` (after the timed predictions, so the counter's overhead is not timed); ``None`` where
+    nothing was counted (a numpy model without a formula)."""
+    c, m = data.x_ctx.shape[1], data.x_future.shape[1]
+    formula = getattr(model, "predict_flops_per_window", None)
+    if callable(formula):
+        n = formula(c, m)
+        return None if n is None else int(n)
+    if "torch" not in sys.modules or getattr(model, "needs_params", False):
+        return None
+    one = (data.x_ctx[:1].copy(), data.u_ctx[:1].copy(), data.u_future[:1].copy())
+    _, flops = counted_flops(lambda: model.predict(*one))
+    return flops or None
+
+
+def cost_block(
+    fraction: float, fit_cpu_s: float | None, fit_info: dict[str, Any] | None, predict_cost: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The record's ``cost`` (docs/protocols.md, "Cost fields"): what the fit and predict ran and cost.
+
+    CPU seconds are measured here, around ``fit`` and the predictions; examples, FLOPs, validation's
+    share and ``budget_bound`` come from the model's ``fit_info()``. A zero-shot cell fits nothing."""
+    info = fit_info or {}
+    val = info.get("val_cpu_seconds")
+    zero = float(fraction) == 0.0
+    out: dict[str, Any] = {
+        "fit_cpu_s": None if fit_cpu_s is None else round(float(fit_cpu_s), 4),
+        "fit_val_cpu_s": 0.0 if zero else val,
+        "fit_train_cpu_s": None
+        if fit_cpu_s is None or (val is None and not zero)
+        else round(float(fit_cpu_s) - float(val or 0.0), 4),
+        "fit_examples": 0 if zero else info.get("examples"),
+        "fit_examples_unit": info.get("examples_unit"),
+        "fit_flops": 0 if zero else info.get("flops"),
+        "budget_bound": None if zero else info.get("budget_bound"),
+    }
+    out.update(predict_cost or {})
+    return out
 
 
 def _round_list(a: np.ndarray) -> list:
@@ -254,6 +301,7 @@ class Outcome:
     fit_s: float | None = None
     n_params: int | None = None
     fit_info: dict[str, Any] | None = None
+    fit_cpu_s: float | None = None
     simulation: dict[str, Any] | None = None  # what `simulation.simulate` returned in the model's process
     final: tuple | None = None
 
@@ -262,6 +310,7 @@ class Outcome:
         if event[0] == "fit_done":
             self.fit_s, self.n_params = event[1], event[2]
             self.fit_info = event[3] if len(event) > 3 else None
+            self.fit_cpu_s = event[4] if len(event) > 4 else None
         elif event[0] == "simulation":
             self.simulation = event[1]
         else:
@@ -283,7 +332,8 @@ def record_of(
         return make_record(
             **common, status="failed", error=f"{msg[1]}: {msg[2]}", fit_s=outcome.fit_s, n_params=outcome.n_params
         )
-    _, pred, predict_s, n_params, gpu, ckpt_sha = msg
+    _, pred, predict_s, n_params, gpu, ckpt_sha = msg[:6]
+    predict_cost = msg[6] if len(msg) > 6 else None
     rec = make_record(
         **common, status="ok", fit_s=outcome.fit_s, predict_s=predict_s, n_params=n_params, pred=pred, gpu=gpu
     )
@@ -294,6 +344,8 @@ def record_of(
     if data.simulation_truth is not None and cell.dataset.simulation is not None:
         unit, scale = cell.dataset.simulation
         rec["simulation"] = simulation.score(outcome.simulation, data.simulation_truth, protocol.c, unit, scale)
+    if rec["status"] == "ok":
+        rec["cost"] = cost_block(cell.fraction, outcome.fit_cpu_s, outcome.fit_info, predict_cost)
     return rec
 
 

@@ -38,7 +38,7 @@ from dynfm.harness import load_results
 from dynfm.harness.protocol import Protocol
 from dynfm.harness.protocol_files import load_protocol, protocol_loader
 from dynfm.leaderboard import claims as claims_mod
-from dynfm.leaderboard import closed_loop, front_page, tables
+from dynfm.leaderboard import closed_loop, compute, front_page, tables
 from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import plots as plots_mod
 from dynfm.leaderboard import stats as stats_mod
@@ -110,6 +110,12 @@ def protocol_rank(name: str, headline: str | None = None) -> tuple[bool, bool, i
 
 def _proto_order(names: set[str], headline: str | None = None) -> list[str]:
     return sorted(names, key=lambda n: protocol_rank(n, headline))
+
+
+def _is_rung(name: str, protocols: dict[str, Protocol]) -> bool:
+    """Whether protocol ``name`` is a rung of a budget ladder (drawn in the compute-axis section)."""
+    p = protocols.get(name)
+    return p is not None and p.ladder is not None
 
 
 def gh_anchor(heading: str) -> str:
@@ -306,7 +312,9 @@ def build_leaderboard(
         for m in stats_mod.compute([rec for rec in all_records if not protocols or rec["protocol"] in protocols], kinds)
     }
     headline = front_page.headline_protocol(entries)
-    proto_names = _proto_order({e.protocol for e in entries}, headline)
+    all_protos = {k: v for r in res.used for k, v in r.protocols.items()}
+    # a budget ladder's rungs are drawn together in its compute-axis section, not one section a rung
+    proto_names = [p for p in _proto_order({e.protocol for e in entries}, headline) if not _is_rung(p, all_protos)]
     source, linked = _source(Path(results_dir), link_base)
 
     md = [
@@ -497,6 +505,12 @@ def build_leaderboard(
 
     if skipped:
         print(_skipped_line(skipped), file=sys.stderr)
+    cmp_md, cmp_sections, cmp_files = compute.render(all_records, all_protos, out, make_plots=make_plots,
+                                                     colors=colors)
+    toc += [f"- [{h[3:]}](#{gh_anchor(h[3:])})" for h in cmp_md if h.startswith("## ")]
+    md += cmp_md
+    sections += cmp_sections
+    res.written += cmp_files
     loop_md, loop_sections, loop_files = closed_loop.render(
         loop, out, make_plots=make_plots, board=closed_loop.board_of(entries)
     )
@@ -547,6 +561,15 @@ def build_leaderboard(
     return res
 
 
+VALIDATE_HELP = (
+    "Check results folders (each with submission.yaml and results.jsonl) before they are ranked: every record "
+    "against the protocols of benchmark/ (or the files given with --protocol) and the published dataset "
+    "manifests (datasets/<id>/vN/[presets/<preset>/]manifest.json), so nothing needs to be built. Every "
+    "problem is printed with the file, the line, the field and the fix; the exit code is 1 when any folder "
+    "has one. docs/submitting.md, section 4, lists what is refused."
+)
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     folders = []
@@ -562,15 +585,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"validated {len(folders)} results folder(s) in {time.perf_counter() - t0:.1f} s against the published "
         f"manifests and protocols of this repository: {len(folders) - bad} valid, {bad} with problems"
     )
-VALIDATE_HELP = (
-    "Check results folders (each with submission.yaml and results.jsonl) before they are ranked: every record "
-    "against the protocols of benchmark/ (or the files given with --protocol) and the published dataset "
-    "manifests (datasets/<id>/vN/[presets/<preset>/]manifest.json), so nothing needs to be built. Every "
-    "problem is printed with the file, the line, the field and the fix; the exit code is 1 when any folder "
-    "has one. docs/submitting.md, section 4, lists what is refused."
-)
-
-
     return 1 if bad else 0
 
 

@@ -105,6 +105,9 @@ def collect(records: Iterable[dict[str, Any]], protocols: Mapping[str, Protocol]
                 bound_known=len(known),
             )
         )
+    for p in protocols.values():  # a rung no record reached yet is still a rung of its ladder
+        if p.ladder is not None and p.ladder["name"] in ladders:
+            ladders[p.ladder["name"]].protocols.setdefault(int(p.ladder["rung"]), p)
     for lad in ladders.values():
         for per_model in lad.curves.values():
             for rungs in per_model.values():

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from dynfm.leaderboard import claims as claims_mod
+from dynfm.leaderboard import compute
 from dynfm.leaderboard.tables import Entry, Standing, fmt, md_table, pct
 from dynfm.markdown_block import replace_block
 from dynfm.models import catalog
@@ -203,6 +204,7 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
         "",
         headline_table(entries, standings, proto),
         "",
+        *budget_bound_line(records, proto),
         *claims_tables(entries, proto, stand_ins),
     ]
     for other in EARLIER_CLAIMS.get(proto, ()):  # the first recipe's verdicts stay beside the second's
@@ -222,6 +224,19 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
             "",
         ]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def budget_bound_line(records: list[dict[str, Any]], proto: str) -> list[str]:
+    """How many of each trained model's fits on ``proto`` ended while still improving (the compute axis)."""
+    counts = compute.budget_bound_counts(records, proto)
+    if not counts:
+        return []
+    parts = ", ".join(f"`{m}` {b} of {n}" for m, (b, n) in counts.items())
+    return [
+        f"Budget-bound fits (best validation step in the last 10 % of the schedule: still improving when the "
+        f"budget ended): {parts}. Where each curve ends, and what it costs: the board's compute-axis sections.",
+        "",
+    ]
 
 
 def update_readme(path: str | Path, block: str) -> bool:

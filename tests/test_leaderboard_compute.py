@@ -1,0 +1,116 @@
+"""The compute axis: ladders from records, the frontier, best-within-budget, crossings, the section."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dynfm.harness.protocol import ProtocolError, parse_protocol
+from dynfm.leaderboard import compute
+
+DATASETS = ["toy-a@v1"]
+
+
+def _proto(rung: int, steps: int, name: str = "lad") -> object:
+    return parse_protocol(
+        {
+            "name": f"{name}-{rung}",
+            "description": f"toy ladder, rung {rung}: {steps} steps",
+            "c": 4, "m": 4, "fractions": [0.5], "repeats": 2, "require_cost": True,
+            "ladder": {"name": name, "rung": rung},
+            "datasets": [{"id": d} for d in DATASETS],
+            "budgets": {"fm-ft": {"steps": steps}, "fnn": {"max_epochs": rung}, "*": {}},
+        },
+        "toy.yaml",
+    )
+
+
+def _rec(model: str, proto: object, mse: float, cpu: float, repeat: int = 0, bound: bool | None = False,
+         steps: int | None = None) -> dict:
+    return {
+        "model": model, "dataset": DATASETS[0], "preset": None, "protocol": proto.name, "fraction": 0.5,
+        "repeat": repeat, "status": "ok", "mse": mse,
+        "fit": {"steps": steps} if steps else {},
+        "cost": {"fit_cpu_s": cpu, "fit_examples": 10, "fit_flops": 1e9, "budget_bound": bound},
+    }
+
+
+@pytest.fixture
+def ladder() -> tuple[list[dict], dict]:
+    p1, p2, p3 = _proto(1, 100), _proto(2, 400), _proto(3, 1600)
+    protos = {p.name: p for p in (p1, p2, p3)}
+    recs = []
+    for r in (0, 1):  # medians over two repeats
+        recs += [
+            _rec("fnn", p1, 2.0 + r * 0.2, 5.0), _rec("fnn", p2, 1.0, 20.0 + r), _rec("fnn", p3, 1.2, 60.0),
+            _rec("fm-ft", p1, 3.0, 50.0, r, True, 100), _rec("fm-ft", p2, 1.5, 200.0, r, True, 400),
+            _rec("fm-ft", p3, 0.9 + r * 0.02, 800.0, r, r == 0, 1600),
+        ]
+    return recs, protos
+
+
+def test_collect_takes_medians_per_rung_and_counts_budget_bound_fits(ladder) -> None:
+    recs, protos = ladder
+    (lad,) = compute.collect(recs, protos)
+    assert lad.name == "lad" and lad.fraction == 0.5 and sorted(lad.protocols) == [1, 2, 3]
+    fnn = lad.curves[DATASETS[0]]["fnn"]
+    assert [r.rung for r in fnn] == [1, 2, 3]
+    assert fnn[0].mse == pytest.approx(2.1) and fnn[1].cpu_s == pytest.approx(20.5)
+    ft = lad.curves[DATASETS[0]]["fm-ft"]
+    assert [(r.bound, r.bound_known) for r in ft] == [(2, 2), (2, 2), (1, 2)]
+
+
+def test_frontier_best_within_and_crossing(ladder) -> None:
+    recs, protos = ladder
+    (lad,) = compute.collect(recs, protos)
+    per = lad.curves[DATASETS[0]]
+    front = compute.frontier(per)
+    assert [(r.model, r.rung) for r in front] == [("fnn", 1), ("fnn", 2), ("fm-ft", 3)]
+    assert compute.best_within(per["fm-ft"], 100.0) is not None and compute.best_within(per["fm-ft"], 49.0) is None
+    assert compute.best_within(per["fm-ft"], 1000.0).rung == 3
+    # fnn's best is 1.0 (rung 2); fm-ft reaches it at rung 3, 800 CPU-s
+    assert compute.crossing(per, "fm-ft").startswith("800 CPU-s (rung 3, 1,600 steps")
+    assert compute.crossing(per, "fm-ft-mech") == "not measured (no records)"
+
+
+def test_a_curve_that_never_reaches_the_baseline_says_where_it_ends(ladder) -> None:
+    recs, protos = ladder
+    for r in recs:
+        if r["model"] == "fm-ft":
+            r["mse"] += 5.0
+    (lad,) = compute.collect(recs, protos)
+    msg = compute.crossing(lad.curves[DATASETS[0]], "fm-ft")
+    assert msg.startswith("not within the ladder (top rung 1,600 steps, MSE 5.9")
+
+
+def test_the_section_lists_tables_and_the_rungs_not_run(ladder, tmp_path: Path) -> None:
+    recs, protos = ladder
+    recs = [r for r in recs if not (r["model"] == "fm-ft" and r["protocol"] == "lad-3")]
+    md, sections, files = compute.render(recs, protos, tmp_path, make_plots=True)
+    text = "\n".join(md)
+    assert "## Compute axis: ladder `lad` (50 % of the training data)" in text
+    assert "| `fm-ft` | 3 | `lad-3` | all | 2 | 0.4 |" in text  # 0.5 CPU-s a step × 1,600 steps × 2 runs
+    assert files and all(f.is_file() and f.stat().st_size > 1000 for f in files)
+    assert sections and sections[0].tables
+
+
+def test_a_rung_without_an_optimizer_step_is_an_error_naming_it() -> None:
+    with pytest.raises(ProtocolError, match=r"budgets\.fm-ft\.steps.*ladder lad rung 2: steps = 0"):
+        parse_protocol(
+            {"name": "lad-2", "c": 4, "m": 4, "fractions": [0.5], "repeats": 1, "ladder": {"name": "lad", "rung": 2},
+             "datasets": ["toy-a@v1"], "budgets": {"fm-ft": {"steps": 0}}},
+            "lad-2.yaml",
+        )
+
+
+def test_budget_bound_counts_read_old_records_from_their_fit() -> None:
+    recs = [
+        {"model": "st", "protocol": "p", "status": "ok", "fraction": 0.02,
+         "fit": {"best_step": 400, "steps_planned": 400, "stopped_by": "schedule"}},
+        {"model": "st", "protocol": "p", "status": "ok", "fraction": 0.02,
+         "fit": {"best_step": 200, "steps_planned": 400, "stopped_by": "schedule"}},
+        {"model": "st", "protocol": "p", "status": "ok", "fraction": 0.0, "fit": None},
+        {"model": "lr", "protocol": "p", "status": "ok", "fraction": 0.02},
+    ]
+    assert compute.budget_bound_counts(recs, "p") == {"st": (1, 2)}
