@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -101,8 +102,39 @@ def test_hugging_face_datasets_loads_the_folder_offline(small: Manifest, monkeyp
     # the built folder carries the card, so it loads as a dataset of its own with named splits
     by_card = datasets.load_dataset(str(small.folder))
     assert by_card["train"].num_rows == 4000 and by_card["validation"].num_rows == 500
-    hf = dynfm.load_dataset(SPEC, split="test", preset="small").to_hf()
-    assert hf.num_rows == 500 and len(hf[0]["x"]) == 64 and len(hf[0]["x"][0]) == 4
+    # dynfm's view in Hugging Face form is the files' own: same columns, dtypes, shapes, rows, split name
+    val = dynfm.load_dataset(SPEC, split="val", preset="small")
+    hf = val.to_hf()
+    assert hf.features == by_card["validation"].features
+    assert hf.features["x"] == datasets.List(datasets.Value("float32"), length=64 * 4)  # flat float32, row-major
+    assert hf.split == "validation" and hf.num_rows == by_card["validation"].num_rows
+    assert hf[7] == by_card["validation"][7] and list(hf.column_names) == list(by_card["validation"].column_names)
+    assert np.array_equal(np.asarray(hf[7]["x"], dtype=np.float32).reshape(64, 4), val.x[7])
+
+
+def test_one_split_name_mapping_on_both_routes() -> None:
+    """dynfm's ``val`` is Hugging Face's ``validation``: every committed card maps it the same way
+    (the files keep their published names), the importer writes it, and load_dataset takes either name."""
+    from dynfm.data.importer import card_text
+    from dynfm.data.trajectory import HF_SPLITS, dynfm_split, hf_data_files
+
+    assert HF_SPLITS["val"] == "validation" and dynfm_split("validation") == "val" and dynfm_split("test") == "test"
+    want = [{"config_name": "default", "data_files": hf_data_files()}]
+    cards = sorted((Path(__file__).resolve().parents[1] / "datasets").glob("*/README.md"))
+    assert len(cards) >= 8
+    for card in cards:  # each file group names its split as Hugging Face does (a preset's files: prefix-split)
+        for config in yaml.safe_load(card.read_text().split("---", 2)[1])["configs"]:
+            for files in config["data_files"]:
+                ours = re.fullmatch(r"data/(?:[\w.]+-)?(train|val|test)-\*\.parquet", files["path"])
+                assert ours and files["split"] == HF_SPLITS[ours[1]], f"{card}: configs {config['config_name']}"
+    cfg = {"id": "mine", "title": "Mine", "schema": {"L": 8}, "splits": "by run",
+           "generator": {"root": "r", "states": ["a"], "actions": [], "time": "t", "stride": 1, "gap_tolerance": 0.1}}
+    assert yaml.safe_load(card_text(cfg, 1).split("---", 2)[1])["configs"] == want
+
+
+def test_load_dataset_takes_the_hugging_face_split_name(small: Manifest) -> None:
+    ts = dynfm.load_dataset(SPEC, split="validation", preset="small")
+    assert ts.meta["split"] == "val" and ts.ids.tolist() == small.split_ids("val")
 
 
 def test_split_ids_compact_ranges_round_trip() -> None:

@@ -8,7 +8,7 @@ from dynfm.data import cache, parquet
 from dynfm.data.build import build_dataset, cached_manifest
 from dynfm.data.manifest import MANIFEST, Manifest
 from dynfm.data.registry import card_header, resolve
-from dynfm.data.trajectory import DataError, TrajectorySet
+from dynfm.data.trajectory import DataError, TrajectorySet, dynfm_split
 
 _BASE_COLUMNS = ("traj_id", "x", "u", "dt", "params")
 
@@ -81,8 +81,11 @@ def load_dataset(
 
     ``fraction`` and ``repeat`` select the training subset of the data-fraction protocol, by the
     explicit ids stored in the manifest. What is missing is built (or fetched and processed)
-    first; every file is checked against its sha256 before it is read.
+    first; every file is checked against its sha256 before it is read. ``split`` is dynfm's name
+    (``train``, ``val``, ``test``) or the Hugging Face view's (``validation``: `dynfm_split`); the
+    set's ``meta["split"]`` is dynfm's.
     """
+    split = dynfm_split(split)
     manifest = open_manifest(spec, preset=preset, build=build, mirror=mirror, progress=progress)
     if fraction is not None and split != "train":
         raise ValueError(f"fraction subsets exist for the train split only, not {split!r}")

@@ -40,7 +40,7 @@ import yaml
 from dynfm.data.build import build_dataset
 from dynfm.data.builders.recordings_process import Processing
 from dynfm.data.registry import ENV_DEFINITIONS, definitions_roots, user_root
-from dynfm.data.trajectory import DataError
+from dynfm.data.trajectory import DataError, hf_data_files
 from dynfm.fileio import atomic_path, atomic_write_text, sha256_file
 
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -218,11 +218,7 @@ def card_text(cfg: dict[str, Any], n_runs: int) -> str:
     header = {
         "pretty_name": cfg["title"],
         "tags": ["dynamical-systems", "time-series", "dynfm", "recordings"],
-        "configs": [{"config_name": "default", "data_files": [
-            {"split": "train", "path": "data/train-*.parquet"},
-            {"split": "validation", "path": "data/val-*.parquet"},
-            {"split": "test", "path": "data/test-*.parquet"},
-        ]}],
+        "configs": [{"config_name": "default", "data_files": hf_data_files()}],
     }
     g = cfg["generator"]
     return (

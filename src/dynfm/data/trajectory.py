@@ -21,6 +21,24 @@ class DataError(ValueError):
     """Raised for data that breaks the dataset contract; the message names the file and field."""
 
 
+# dynfm's split names and the Hugging Face view's: the files are ``data/val-*.parquet`` (their bytes
+# are published, so the name stays) and Hugging Face calls the split ``validation``. The one mapping,
+# applied on both routes: the cards' ``configs:`` (`dynfm.data.importer.card_text`, checked against the
+# committed cards by tests/test_data_format.py) and `TrajectorySet.to_hf`; `dynfm_split` takes either.
+HF_SPLITS = {"train": "train", "val": "validation", "test": "test"}
+
+
+def hf_data_files() -> list[dict[str, str]]:
+    """A card's ``configs: [{config_name: default, data_files: ...}]`` entry: each Hugging Face split
+    name (`HF_SPLITS`) with the files of dynfm's split (``data/<split>-*.parquet``)."""
+    return [{"split": hf, "path": f"data/{ours}-*.parquet"} for ours, hf in HF_SPLITS.items()]
+
+
+def dynfm_split(name: str) -> str:
+    """dynfm's name of a split given either name (``validation`` → ``val``); others unchanged."""
+    return {hf: ours for ours, hf in HF_SPLITS.items()}.get(name, name)
+
+
 @dataclass
 class TrajectorySet:
     """N trajectories of L steps with states, actions and their provenance."""
@@ -153,18 +171,31 @@ class TrajectorySet:
         }
 
     def to_hf(self):  # -> datasets.Dataset
-        """A Hugging Face ``datasets.Dataset`` with one row per trajectory (nested [L, d] lists)."""
-        import datasets  # optional: Hugging Face `datasets` is not a dependency of dynfm
+        """A Hugging Face ``datasets.Dataset`` in the Parquet files' own layout, one row per trajectory.
 
-        return datasets.Dataset.from_dict(
-            {
-                "traj_id": self.ids,
-                "x": self.x.tolist(),
-                "u": self.u.tolist(),
-                "dt": self.dt,
-                "params": list(self.params),
-            }
-        )
+        The same columns, dtypes and shapes as ``datasets.load_dataset("parquet", ...)`` gives for
+        the files (docs/design.md): ``traj_id`` int64, ``x`` and ``u`` *flat* lists of ``L·d`` float32
+        (row-major over time: ``np.reshape(row["x"], (L, d_x))``), ``dt`` float32, ``params``, then
+        the extra columns (``source_file``, ``start_index``, ``f_support``, ...). Its ``split`` is the
+        Hugging Face name of the set's split (`HF_SPLITS`: ``val`` → ``validation``), as in the cards.
+        One view on both routes, so that code written against one works on the other."""
+        import datasets  # optional: Hugging Face `datasets` is not a dependency of dynfm
+        import pyarrow as pa  # the Parquet layout's types, built directly (no per-row Python lists)
+
+        def flat(a: np.ndarray) -> pa.Array:  # [N, L, d] float32 -> fixed_size_list<float32, L·d>
+            return pa.FixedSizeListArray.from_arrays(pa.array(a.reshape(-1)), a.shape[1] * a.shape[2])
+
+        cols = {"traj_id": pa.array(np.asarray(self.ids, dtype=np.int64)), "x": flat(self.x), "u": flat(self.u),
+                "dt": pa.array(np.asarray(self.dt, dtype=np.float32)),
+                "params": pa.array(list(self.params), pa.string())}
+        for name, v in self.extra.items():
+            v = np.asarray(v)
+            if v.dtype == object and len(v) and isinstance(v[0], np.ndarray):  # f_support, f_alpha: list<float32>
+                cols[name] = pa.array([np.asarray(r, dtype=np.float32).reshape(-1) for r in v], pa.list_(pa.float32()))
+            else:
+                cols[name] = pa.array(v.tolist() if v.dtype == object else v)
+        split = self.meta.get("split")
+        return datasets.Dataset.from_dict(cols, split=HF_SPLITS.get(split, split) if split else None)
 
     def to_pandas(self, *, split: str | None = None):  # -> pandas.DataFrame
         """Long format, the way analysts work: one row per (trajectory, step).
