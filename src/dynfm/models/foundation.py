@@ -107,6 +107,7 @@ class FMFinetunedR1(TransformerPredictor):
         standardize: bool | None = None,
         decode: str = "direct",
         grow: dict[str, Any] | None = None,
+        scaler_stats: str = "pool",
         **train_kwargs: Any,
     ) -> None:
         grow = self.grow_default if grow is None else grow
@@ -134,6 +135,7 @@ class FMFinetunedR1(TransformerPredictor):
             verbose=verbose,
             standardize=self.standardize_default if standardize is None else standardize,
             decode=decode,
+            scaler_stats=scaler_stats,
         )
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:

@@ -64,6 +64,7 @@ class SmallTransformerR1(TransformerPredictor):
         model_overrides: dict[str, Any] | None = None,
         standardize: bool | None = None,
         decode: str = "direct",
+        scaler_stats: str = "pool",
         **train_kwargs: Any,
     ) -> None:
         torch.manual_seed(seed)
@@ -81,6 +82,7 @@ class SmallTransformerR1(TransformerPredictor):
             verbose=verbose,
             standardize=self.standardize_default if standardize is None else standardize,
             decode=decode,
+            scaler_stats=scaler_stats,
         )
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:

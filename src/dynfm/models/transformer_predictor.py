@@ -41,12 +41,20 @@ PREDICT_PRECISIONS = ("fp32", "bf16", "int8")
 DECODES = ("direct", "autoregressive")
 
 
+# Which statistics `PoolScaler` standardizes with: "pool" (default, what every published record
+# used): the ``stats`` the training set carries, i.e. the manifest's statistics of the whole
+# training split even for a 2 % subset; "subset": the fit's own training subset's, as ``fnn`` does.
+SCALER_STATS = ("pool", "subset")
+
+
 class PoolScaler:
     """Per-dimension standardization by a training pool's statistics (the benchmark's ``nmse`` units).
 
     The second recipe fine-tunes and predicts in these units, so that the loss weighs every state
     dimension as ``nmse`` does and the context's level and scale mean the same on every dataset.
-    Identity (``None`` statistics) until :meth:`fit` sees a pool.
+    Identity (``None`` statistics) until :meth:`fit` sees a pool. ``stats="pool"`` uses the set's
+    ``stats`` (for a fraction subset: the whole training split's, from the manifest);
+    ``stats="subset"`` computes them from the set's own rows (what a fit on that subset alone knows).
     """
 
     def __init__(self) -> None:
@@ -60,8 +68,10 @@ class PoolScaler:
         s = np.asarray(v, dtype=np.float32)
         return np.where(s > 1e-8, s, 1.0).astype(np.float32)
 
-    def fit(self, ts: TrajectorySet) -> None:
-        st = ts.stats or {}
+    def fit(self, ts: TrajectorySet, stats: str = "pool") -> None:
+        if stats not in SCALER_STATS:
+            raise ValueError(f"scaler_stats must be one of {', '.join(SCALER_STATS)}, got {stats!r}")
+        st = (ts.stats or {}) if stats == "pool" else {}
         if not st:
             st = compute_stats(ts.x, ts.u)
         self.x_mean = np.asarray(st["x_mean"], np.float32)
@@ -170,8 +180,14 @@ class TransformerPredictor(BuiltinModel):
         verbose: bool = False,
         standardize: bool = False,
         decode: str = "direct",
+        scaler_stats: str = "pool",
     ) -> None:
         known = {f.name for f in fields(TrainConfig)}
+        if scaler_stats not in SCALER_STATS:
+            raise ValueError(
+                f"{self.name}: scaler_stats must be one of {', '.join(SCALER_STATS)}, got {scaler_stats!r}"
+            )
+        self.scaler_stats = scaler_stats
         if decode not in DECODES:
             raise ValueError(f"{self.name}: decode must be one of {', '.join(DECODES)}, got {decode!r}")
         self.decode = decode
@@ -221,7 +237,7 @@ class TransformerPredictor(BuiltinModel):
         cfg = TrainConfig(**{**self.train_kwargs, "seed": int(seed)})
         val_scale = None
         if self.standardize:
-            self.scaler.fit(train)
+            self.scaler.fit(train, self.scaler_stats)
             train = self.scaler.apply(train)
             val = self.scaler.apply(val) if val is not None and len(val) else val
             val_scale = self.scaler.x_std  # validation MSE in the dataset's own units
@@ -265,6 +281,8 @@ class TransformerPredictor(BuiltinModel):
             # runs fp32 elsewhere, so the record says which arithmetic this fit had
             "arithmetic": "bf16 autocast" if use_bf16(str(self.train_kwargs.get("precision", "auto")), self.device)
             else "fp32",
+            # which statistics the fit standardized with (None: it did not standardize)
+            "scaler_stats": self.scaler_stats if self.standardize else None,
         }
 
     def fit(self, train: TrajectorySet, val: TrajectorySet, *, seed: int) -> None:
