@@ -29,6 +29,9 @@ File format (every field is checked; an error names the file and the field)::
                                   # optional: which manifest splits play train / val / test
                                   # (default train / val / test); a custom train split is used
                                   # whole, so its fractions must be [1.0]
+        val_holdout: {last_fraction: 0.25}   # optional: validate on the last 25 % of the windows of
+                                  # each run of the train split, not on a val split (no splits.val;
+                                  # fractions [1.0]); dynfm.harness.val_holdout
       - id: my-rig-hw@v1          # a transfer entry: tested on my-rig-hw ...
         train_on: cartpole-random-pink@v1   # ... trained and validated on another dataset
                                   # (or {id: NAME@vN, preset: small}); fractions, repeats and
@@ -89,6 +92,9 @@ SCHEMA_FIELDS = ("d_x", "d_u", "state_names", "state_units", "action_names", "ac
 SPLIT_ROLES = ("train", "val", "test")
 SPLIT_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 TIMEOUT_FIELDS = {"fit_s", "predict_s"}
+# a dataset entry's validation held out of its training split (`dynfm.harness.val_holdout`)
+VAL_HOLDOUT_FIELDS = {"last_fraction"}
+DATASET_FIELDS = DATASET_FIELDS | {"val_holdout"}
 
 
 class ProtocolError(ValueError):
@@ -106,6 +112,8 @@ class DatasetEntry:
     train_split: str = "train"
     val_split: str = "val"
     test_split: str = "test"
+    # the last fraction of each run of the train split validates (``val_split`` is then the train split)
+    val_holdout: float | None = None
     train_id: str | None = None  # transfer: the dataset trained and validated on (None: ``id`` itself)
     train_preset: str | None = None
     dt_tolerance: float = DEFAULT_DT_TOLERANCE
@@ -138,6 +146,7 @@ class DatasetEntry:
             train_split=self.train_split,
             val_split=self.val_split,
             test_split=self.test_split,
+            val_holdout=self.val_holdout,
         )
 
 
@@ -253,6 +262,30 @@ def _splits(v: Any, where: str, key: str) -> tuple[str, str, str]:
     return out[0], out[1], out[2]
 
 
+def _val_holdout(d: dict[str, Any], fr: tuple[float, ...], where: str, fld: str) -> float | None:
+    """``val_holdout: {last_fraction: F}`` of a dataset entry: validation is the last part of each run
+    of the train split (`dynfm.harness.val_holdout`), so no ``splits.val``, and the split is used whole."""
+    raw = d.get("val_holdout")
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or set(raw) != VAL_HOLDOUT_FIELDS:
+        raise field_error(where, f"{fld}.val_holdout", f"must be a mapping {{last_fraction: F}}, got {raw!r}")
+    f = _num(raw["last_fraction"], where, f"{fld}.val_holdout.last_fraction")
+    if not 0.0 < f < 1.0:
+        raise field_error(where, f"{fld}.val_holdout.last_fraction", f"must lie in (0, 1), got {f}")
+    if "val" in (d.get("splits") or {}):
+        raise field_error(
+            where, f"{fld}.splits.val", "val_holdout validates on the train split's held-out windows: drop splits.val"
+        )
+    if fr not in ((), (1.0,)):
+        raise field_error(
+            where,
+            f"{fld}.fractions",
+            f"val_holdout holds out of the whole train split: fractions must be [1.0] or [], got {list(fr)}",
+        )
+    return f
+
+
 def _canonical_entry(d: DatasetEntry) -> dict[str, Any]:
     """What of a dataset entry is hashed. Default splits add nothing, so older protocols keep their hash."""
     out: dict[str, Any] = {
@@ -263,6 +296,8 @@ def _canonical_entry(d: DatasetEntry) -> dict[str, Any]:
     }
     if d.custom_splits:
         out["splits"] = {"train": d.train_split, "val": d.val_split, "test": d.test_split}
+    if d.val_holdout is not None:  # absent otherwise, so protocols without it keep their hash
+        out["val_holdout"] = {"last_fraction": d.val_holdout}
     if d.transfer:  # absent otherwise, so protocols without transfer keep their hash
         out["train_on"] = {"id": d.train_id, "preset": d.train_preset}
         out["dt_tolerance"] = d.dt_tolerance
@@ -383,6 +418,7 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
                 f"{fld}.fractions",
                 f"a custom train split ({roles[0]!r}) is used whole: fractions must be [1.0] or [], got {list(fr)}",
             )
+        holdout = _val_holdout(d, fr, where, fld)
         datasets.append(
             DatasetEntry(
                 id=did,
@@ -390,8 +426,9 @@ def parse_protocol(raw: Any, where: str) -> Protocol:
                 fractions=fr,
                 max_test_windows=mtw,
                 train_split=roles[0],
-                val_split=roles[1],
+                val_split=roles[0] if holdout is not None else roles[1],
                 test_split=roles[2],
+                val_holdout=holdout,
                 train_id=train_id,
                 train_preset=train_preset,
                 dt_tolerance=dt_tol,

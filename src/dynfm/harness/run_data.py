@@ -23,6 +23,7 @@ from dynfm.fileio import sha256_file
 from dynfm.harness.protocol import DatasetEntry, Protocol, ProtocolError
 from dynfm.harness.protocol_datasets import check_dt
 from dynfm.harness.simulation import SimulationInput, record_from_windows
+from dynfm.harness.val_holdout import split_holdout
 
 
 @dataclass
@@ -130,6 +131,10 @@ class DataCache:
         dataset's definition alone can take a second). A test checks the two agree.
         """
         d = d.train_source  # a transfer entry trains on another dataset
+        if d.val_holdout is not None:  # the train split less its held-out validation windows
+            ts = self.holdout(d)[0]
+            ts.meta.update(fraction=1.0, repeat=int(repeat))
+            return ts
         if d.train_split != "train":  # a custom train split (e.g. few-shot) is used whole
             ts = self.split(d, d.train_split).subset(list(range(len(self.split(d, d.train_split)))))
             ts.meta.update(split=d.train_split, fraction=1.0, repeat=int(repeat))
@@ -143,6 +148,19 @@ class DataCache:
         ts.meta.update(fraction=float(fraction), repeat=int(repeat))
         return ts
 
+    def holdout(self, d: DatasetEntry) -> tuple[Any, Any]:
+        """``(train, val)`` of an entry with ``val_holdout``: its train split cut in time (`split_holdout`)."""
+        key = (d.key, d.train_split, "val_holdout")
+        if key not in self._splits:
+            where = f"{d.key} split {d.train_split}"
+            self._splits[key] = split_holdout(self.split(d, d.train_split), float(d.val_holdout or 0.0), where)
+        train, val = self._splits[key]
+        return train.subset(list(range(len(train)))), val
+
+    def validation(self, d: DatasetEntry) -> Any:
+        """The validation set a fit gets: the entry's val split, or the held-out part of its train split."""
+        return self.holdout(d)[1] if d.val_holdout is not None else self.split(d, d.val_split)
+
     def run_data(self, protocol: Protocol, cell: Cell, *, zero_shot: bool) -> RunData:
         d = cell.dataset
         test = self.split(d, d.test_split)
@@ -154,7 +172,7 @@ class DataCache:
             val_fit.meta["split"] = "val"
         else:
             train = self.train_subset(d, cell.fraction, cell.repeat)
-            val_fit = self.split(d.train_source, d.val_split)
+            val_fit = self.validation(d.train_source)
         train_sha = None
         if d.transfer:
             src = d.train_source
