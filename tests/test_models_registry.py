@@ -59,6 +59,10 @@ FAST = {
     "parrot": {},
     "oracle": {},
     "context-lr": {},
+    "gbm-narx": {"n_estimators": 5},
+    "n4sid": {},
+    "sindy-c": {"libraries": ["poly1"], "thresholds": [0.01]},
+    "gru": {"steps": 2, "batch_size": 4, "hidden": 8},
 }
 
 

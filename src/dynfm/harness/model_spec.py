@@ -117,6 +117,12 @@ def resolve_model(spec: str) -> ModelSpec:
     if resolved.builtin:
         # imports the model's module (torch, ...) here, once: forked runs then share it
         entry = catalog.entry(resolved.spec)
+        check = getattr(entry.cls, "check_available", None)
+        if callable(check):
+            try:  # an optional library (a peer's extra) missing: one error naming the extra, no runs
+                check()
+            except ImportError as exc:
+                raise registry.ModelImportError(f"--model {resolved.spec}: {exc}") from exc
         zs = getattr(entry.cls, "zero_shot", None)
         pre = entry.pretraining_data
         return ModelSpec(

@@ -13,7 +13,9 @@ context. Two optional hooks let the harness treat special models fairly:
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -50,6 +52,16 @@ class BuiltinModel:
     pretraining_data: list[str] | None = None
     release: str | None = None
     published: bool = False
+    # optional libraries the model imports (module names) and the extra of pyproject.toml that installs them
+    requires: tuple[str, ...] = ()
+    requires_extra: str | None = None
+
+    @classmethod
+    def check_available(cls) -> None:
+        """Raise an `ImportError` naming the extra to install if a library in ``requires`` is missing;
+        the harness calls it before any run starts."""
+        for module in cls.requires:
+            require(module, cls.name, cls.requires_extra or module)
 
     @classmethod
     def planned_fit_steps(cls, n_train: int, budget: dict[str, Any], *, traj_len: int | None = None) -> int | None:
@@ -61,6 +73,19 @@ class BuiltinModel:
         """A closure running one real training step on ``device`` at ``budget``'s batch size, to time it;
         ``None``: no steps."""
         return None
+
+
+def require(module: str, model: str, extra: str) -> ModuleType:
+    """Import an optional library ``module`` for ``model``, or raise an `ImportError` saying which
+    extra of pyproject.toml installs it (the constraints file pins its version)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ImportError(
+            f"{model}: needs the Python package {module!r}, which is not installed "
+            f"({type(exc).__name__}: {exc}); install the optional extra: pip install -e '.[{extra}]' "
+            f"(the pinned versions: pip install -c constraints.txt -e '.[{extra}]')"
+        ) from exc
 
 
 def check_predict_inputs(

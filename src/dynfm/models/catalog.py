@@ -38,6 +38,11 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "parrot": ("dynfm.models.reference", "Parrot"),
     "oracle": ("dynfm.models.reference", "Oracle"),
     "context-lr": ("dynfm.models.context_lr", "ContextLR"),
+    # the peers: what a user would pick instead (system identification's tools; extra [peers])
+    "gbm-narx": ("dynfm.models.gbm_narx", "GBMNARX"),
+    "n4sid": ("dynfm.models.n4sid", "N4SID"),
+    "sindy-c": ("dynfm.models.sindy_c", "SINDyC"),
+    "gru": ("dynfm.models.gru", "GRUEncoderDecoder"),
 }
 # name -> the name it had before a rename. A published protocol never changes its bytes, so the
 # protocols written before 2026-12-15 keep the first recipe's budgets under "fm-ft"; a renamed
