@@ -82,8 +82,16 @@ def test_reimport_is_stable_and_a_change_is_a_new_version(tmp_path: Path, monkey
 
     with pytest.raises(ChecksumError, match="expected sha256"):
         build_dataset("my-rig@v1", force=True, progress=False)
-    # re-importing the changed folder is a new version; v1 stays resolvable from its manifest
-    assert do_import(folder, defs, "--no-build") == 0
+    # re-importing the changed folder is refused, naming the file, v1 and --new-version; nothing is written
+    capsys.readouterr()
+    assert do_import(folder, defs, "--no-build") == 2
+    err = capsys.readouterr().err
+    assert "my-rig@v1 is already defined" in err and "run01.csv" in err and "--new-version" in err
+    assert "my-rig@v2" in err
+    assert yaml.safe_load((defs / "my-rig" / "config.yaml").read_text())["version"] == "v1"
+    # asked for, it is a new version, said so; v1 stays resolvable from its manifest
+    assert do_import(folder, defs, "--no-build", "--new-version") == 0
+    assert "my-rig@v2 is a new version" in capsys.readouterr().out
     cfg = yaml.safe_load((defs / "my-rig" / "config.yaml").read_text())
     assert cfg["version"] == "v2"
     from dynfm.data.registry import resolve
@@ -91,6 +99,20 @@ def test_reimport_is_stable_and_a_change_is_a_new_version(tmp_path: Path, monkey
     old = resolve("my-rig@v1")
     assert old.version == "v1"
     assert {f["sha256"] for f in old.config["generator"]["files"]} != {f["sha256"] for f in cfg["generator"]["files"]}
+
+
+def test_reimport_with_another_option_names_the_option_and_keeps_v1(tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture) -> None:
+    folder, defs = tmp_path / "runs", tmp_path / "defs"
+    write_runs(folder, n_runs=4)
+    assert do_import(folder, defs, "--no-build") == 0
+    first = (defs / "my-rig" / "config.yaml").read_text()
+    capsys.readouterr()
+    assert do_import(folder, defs, "--no-build", "--stride", "8") == 2
+    err = capsys.readouterr().err
+    assert "generator.stride: 16 -> 8" in err and "my-rig@v1" in err and "--new-version" in err
+    assert (defs / "my-rig" / "config.yaml").read_text() == first  # nothing written
+    assert do_import(folder, defs, "--no-build") == 0 and "unchanged" in capsys.readouterr().out
 
 
 def test_column_map_naming_a_missing_column_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

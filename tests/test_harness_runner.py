@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from dynfm.harness.model_spec import ModelSpecError, resolve_model
 from dynfm.harness.protocol_files import load_protocol
@@ -18,6 +19,7 @@ from dynfm.harness.runner import run_benchmark
 from test_harness_toys import toy_loader, write_protocol, write_user_model
 
 TOYS = str(Path(__file__).with_name("test_harness_toys.py"))
+REPO = Path(__file__).resolve().parents[1]
 RECORD_FIELDS = {
     "model",
     "dataset",
@@ -317,6 +319,21 @@ def test_submission_n_params_agrees_with_the_records(tmp_path: Path) -> None:
     summary, _ = run(tmp_path, "Good")
     assert "n_params: 5" in path.read_text()
     assert "field 'n_params' is 5 but the records count 2 parameters" in str(summary)  # ... and questioned
+
+
+def test_submission_code_is_no_absolute_path(tmp_path: Path) -> None:
+    """`--model /abs/path/toys.py:Good` is recorded repository-relative (the file lies in this checkout);
+    a file outside any repository by its name; a URL as given."""
+    from dynfm.harness.submission import portable_code
+
+    summary, _ = run(tmp_path, "Good")
+    sub = yaml.safe_load((tmp_path / "results" / "good" / "submission.yaml").read_text())
+    assert Path(TOYS).is_absolute() and sub["code"] == f"{Path(TOYS).relative_to(REPO).as_posix()}:Good"
+    assert sub["n_params"] == 2  # from the records
+    outside = tmp_path / "lab" / "mine.py"
+    assert portable_code(f"{outside}:Mine") == "mine.py:Mine" and portable_code(str(outside)) == "mine.py"
+    assert portable_code("mine.py:Mine") == "mine.py:Mine" and portable_code("pkg.mod:Mine") == "pkg.mod:Mine"
+    assert portable_code("https://example.org/a/mine.py") == "https://example.org/a/mine.py"
 
 
 def test_a_typo_in_ones_own_models_budget_is_an_error_naming_the_field(tmp_path: Path) -> None:

@@ -336,6 +336,35 @@ def test_mse_range_references_are_lines_and_zero_shot_points_stand_apart(figures
     assert texts.index("fnn-paper") < texts.index("persistence (7)")  # the models, then the references
 
 
+# ----------------------------------------------------------------------------- one's own board
+def test_ones_own_results_beside_the_committed_lr_get_their_skill(tmp_path: Path) -> None:
+    """docs/submitting.md: a board of one's results alone has no lr; the committed lr folder copied
+    beside them validates there (no refusal) and gives the comparison (vs lr)."""
+    mine = tmp_path / "my-results"
+    for name in ("last-value", "lr"):
+        shutil.copytree(REPO / "leaderboard" / "results" / name, mine / name)
+    res = build_leaderboard(mine, tmp_path / "board", protocols=["smoke"], make_plots=False)
+    assert not res.refused
+    (standing,) = [s for s in tables.overall(res.entries) if s.model == "last-value"]
+    assert standing.lr_ratio is not None and standing.lr_ratio > 0
+    assert "## Protocol `smoke`" in (tmp_path / "board" / "README.md").read_text()
+
+
+def test_a_test_only_column_counts_in_the_zero_shot_means_only() -> None:
+    """The ranking rule the board and docs/submitting.md state: a dataset with no training split is
+    one 0 % column, entered only by the models that run at 0 %."""
+    def e(model: str, ds: str, f: float, med: float, kind: str) -> Entry:
+        return Entry(protocol="p", dataset=ds, model=model, kind=kind, fraction=f, n=1, n_na=0, median=med,
+                     min=med, max=med)
+
+    entries = [e("lr", "a@v1", 0.1, 1.0, "from-scratch"), e("fnn", "a@v1", 0.1, 0.5, "from-scratch"),
+               e("free", "a@v1", 0.0, 0.8, "training-free"), e("free", "rig@v1", 0.0, 3.0, "training-free")]
+    standings = {s.model: s for s in tables.overall(entries)}
+    assert standings["free"].n_columns == 2 and standings["fnn"].n_columns == 1
+    assert standings["free"].mean_rank == 1.5 and standings["fnn"].mean_rank == 1.0
+    assert "test-only dataset" in lb_cli.READING and "counts in their mean and in no trained" in lb_cli.READING
+
+
 # ----------------------------------------------------------------------------- transfer protocols
 def test_transfer_columns_get_their_own_heading_and_their_training_manifest_is_checked(
     tmp_path: Path, home: Path, capsys: pytest.CaptureFixture  # noqa: F811 - the fixture

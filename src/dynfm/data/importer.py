@@ -10,10 +10,11 @@ write into, and an import must never hide the standard datasets); an id that a b
 ``$DYNFM_DATASETS`` folder already defines is refused before anything is written.
 
 Versioning: the definition lists every file with its sha256. Importing again with the same files
-and options changes nothing; a changed file, an added run or a changed option bumps the version
-(``v1`` → ``v2``), and the built manifest of each version is kept at ``<into>/<id>/vN/manifest.json``
-so older versions stay reproducible. A file whose content changes after import is refused at
-build time with both hashes.
+and options changes nothing; a changed file, an added run or a changed option is refused, naming
+what changed, unless ``--new-version`` asks for the next version (``v1`` → ``v2``): one's protocol
+files pin ``<id>@v1`` and would silently keep scoring it. The built manifest of each version is
+kept at ``<into>/<id>/vN/manifest.json`` so older versions stay reproducible. A file whose content
+changes after import is refused at build time with both hashes.
 
 The column map comes from flags (``--time t --states x,x_dot --actions u``) or a YAML file
 (``--map map.yaml`` with keys ``time``, ``states``, ``actions``, optional ``derive``,
@@ -199,18 +200,50 @@ def make_config(args: argparse.Namespace, folder: Path, runs: list[Path], cmap: 
     return cfg
 
 
-def _version_for(folder: Path, cfg: dict[str, Any]) -> tuple[str, bool]:
-    """(version, changed): the existing version when nothing changed, else the next one."""
+def _changes(old: Any, new: Any, where: str = "") -> list[str]:
+    """The fields in which two definitions differ, by dotted path (``generator.stride: 32 -> 16``)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in [*old, *(k for k in new if k not in old)]:
+            out += _changes(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
+        return out
+    if old == new:
+        return []
+    if where == "generator.files":  # a list of (path, sha256): say which files, not the whole list
+        a = {f["path"]: f["sha256"] for f in old or []}
+        b = {f["path"]: f["sha256"] for f in new or []}
+        diff = sorted(p for p in {*a, *b} if a.get(p) != b.get(p))
+        return [f"generator.files: {len(diff)} file(s) added, removed or changed ({', '.join(diff[:3])}"
+                f"{', …' if len(diff) > 3 else ''})"]
+    return [f"{where}: {json.dumps(old)} -> {json.dumps(new)}"]
+
+
+def _version_for(folder: Path, cfg: dict[str, Any], new_version: bool = False) -> tuple[str, bool]:
+    """(version, changed): the existing version when nothing changed; the next one only when asked.
+
+    A changed file or option would make a new version of the same id, and every protocol file that
+    names ``<id>@<old>`` would still score the old one: without ``new_version`` (``--new-version``)
+    that is an error naming what changed, the existing version and both ways on, never a silent
+    ``@v2`` while one's protocol pins ``@v1``."""
     path = folder / "config.yaml"
     if not path.exists():
         return "v1", True
     old = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     old_version = str(old.get("version", "v0"))
-    same = {k: v for k, v in old.items() if k != "version"} == json.loads(json.dumps(cfg))
-    if same:
+    changes = _changes({k: v for k, v in old.items() if k != "version"}, json.loads(json.dumps(cfg)))
+    if not changes:
         return old_version, False
     m = re.match(r"^v(\d+)$", old_version)
-    return f"v{int(m.group(1)) + 1 if m else 1}", True
+    version = f"v{int(m.group(1)) + 1 if m else 1}"
+    if not new_version:
+        listed = "; ".join(changes[:5]) + ("; …" if len(changes) > 5 else "")
+        raise DataError(
+            f"{path}: {cfg['id']}@{old_version} is already defined here, from other files or options ({listed}). "
+            f"Importing this would define {cfg['id']}@{version}, while protocol files naming {cfg['id']}@{old_version} "
+            f"keep scoring {old_version}. Re-run with --new-version to write {cfg['id']}@{version} "
+            f"({old_version} stays resolvable), or with {old_version}'s files and options to keep it."
+        )
+    return version, True
 
 
 def card_text(cfg: dict[str, Any], n_runs: int) -> str:
@@ -247,16 +280,18 @@ def run_import(args: argparse.Namespace) -> int:
     root = Path(args.into).expanduser() if args.into else user_root()
     target = root / args.id
     _refuse_shadowing(root, args.id, definitions_roots())
-    version, changed = _version_for(target, cfg)
+    version, changed = _version_for(target, cfg, args.new_version)
     out = {"id": cfg["id"], "version": version, **{k: v for k, v in cfg.items() if k != "id"}}
     if changed:
         atomic_write_text(
             target / "config.yaml",
-            "# Written by `dynfm datasets import`; re-run the import to change it (a change is a new version).\n"
-            + yaml.safe_dump(out, sort_keys=False),
+            "# Written by `dynfm datasets import`; re-run the import to change it (a change is a new version: "
+            "--new-version).\n" + yaml.safe_dump(out, sort_keys=False),
         )
         atomic_write_text(target / "README.md", card_text(cfg, len(runs)))
         print(f"wrote {target / 'config.yaml'} ({args.id}@{version}, {len(runs)} runs)")
+        if version != "v1":
+            print(f"  {args.id}@{version} is a new version: point your protocol files at it to score it")
     else:
         print(f"{args.id}@{version} unchanged ({len(runs)} runs, same checksums and options)")
     if args.no_build:
@@ -333,6 +368,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--title", default=None, help="one-line description for the card")
     p.add_argument("--into", default=None,
                    help="definitions folder (default: $DYNFM_HOME/definitions, always searched)")
+    p.add_argument("--new-version", action="store_true",
+                   help="the id exists with other files or options: define its next version (v1 -> v2) instead "
+                        "of refusing")
     p.add_argument("--no-build", action="store_true", help="write the definition only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

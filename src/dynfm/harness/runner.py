@@ -34,7 +34,7 @@ from dynfm.harness.results_file import RESULTS_FILE, FolderLock, ResultsFile, ru
 from dynfm.harness.run_cell import STATUSES
 from dynfm.harness.run_data import Cell, DataCache, current_dataset_sha256, default_loader, manifest_sha256
 from dynfm.harness.submission import FILENAME as SUBMISSION_FILE
-from dynfm.harness.submission import Submission, load_submission, parse_submission
+from dynfm.harness.submission import Submission, load_submission, parse_submission, portable_code
 
 __all__ = ["STATUSES", "RunSummary", "prepare_submission", "run_benchmark"]
 
@@ -125,7 +125,8 @@ def prepare_submission(
         "pretraining_data": overrides.get("pretraining_data", model.pretraining_data),
         "trained_on_eval_data": bool(overrides.get("trained_on_eval_data", False)),
         "n_params": None,
-        "code": overrides.get("code") or (model.spec if not model.builtin else f"dynfm built-in `{model.spec}`"),
+        "code": portable_code(overrides.get("code") or (model.spec if not model.builtin
+                                                          else f"dynfm built-in `{model.spec}`")),
         "notes": overrides.get("notes", ""),
     }
     sub = parse_submission(raw, str(path))

@@ -81,6 +81,36 @@ class Submission:
         atomic_write_text(path, yaml.safe_dump(self.to_dict(), sort_keys=False))
 
 
+def _repository_of(path: Path) -> Path | None:
+    """The root of the git repository holding ``path`` (the nearest parent with a ``.git``), or None."""
+    for parent in path.parents:
+        if (parent / ".git").exists():
+            return parent
+    return None
+
+
+def portable_code(code: str) -> str:
+    """``code`` as a submission records it: a file path relative to the repository that holds it
+    (``models/mine.py:Mine``), else the file's name (``mine.py:Mine``); URLs, modules and words stay.
+
+    A results folder is shared and published; the absolute path of the machine that ran it
+    (``/home/me/work/mine.py``) tells a reader nothing and exposes that machine's layout."""
+    if "://" in code:
+        return code
+    target, sep, attr = code.rpartition(":")
+    if not sep or not (attr.isidentifier() or not attr):
+        target, sep, attr = code, "", ""
+    if not (target.endswith(".py") or "/" in target or "\\" in target):
+        return code
+    path = Path(target).expanduser()
+    if not path.is_absolute() and ".." not in path.parts:
+        return code  # already relative to where it was run, and inside it
+    path = path.resolve()
+    repo = _repository_of(path)
+    rel = path.relative_to(repo).as_posix() if repo is not None else path.name
+    return f"{rel}{sep}{attr}"
+
+
 def _err(where: str, fld: str, msg: str) -> SubmissionError:
     return SubmissionError(f"{where}: field '{fld}': {msg}")
 
