@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # The upstream mirror beside the checkout, if there is one (README "Set-up"; a missing folder would be an error).
 export DYNFM_MIRROR ?= $(wildcard $(abspath ../shared/mirror))
 
-.PHONY: install demo test lint bench clean chromium publish
+.PHONY: install demo test lint bench clean chromium publish ladder
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -59,6 +59,20 @@ CONTROL_MODELS ?= lqr oracle persistence context-lr lr lr-paper fnn fnn-paper st
 # the swing-up task (benchmark/control/control-swingup.yaml; 400 steps an episode, so no fm rows yet).
 CONTROL_R1_MODELS ?= lqr oracle persistence context-lr lr fnn st-r1 fm-pre-r1 fm-pre-control fm-ft-r1 fm-ft-control
 SWINGUP_MODELS ?= lqr oracle persistence lr lr-paper context-lr fnn fnn-paper st
+# The budget ladders (benchmark/ladder-*.yaml, docs/protocols.md "Budget ladders"): every rung of both, one
+# model at a time, one torch thread a run (the records' CPU seconds are one thread's). Resumable: a rerun
+# runs only what is missing. Runs go to leaderboard/pending/ until a model's rung is complete (then move the
+# folder's records to leaderboard/results/, as for any protocol). Rungs 1-3 at 2 % take about 6 CPU-hours here
+# (the board's "Not run yet" table estimates the rest from the rungs already run).
+LADDER_MODELS ?= lr fnn fnn-paper st fm-ft fm-ft-mech
+LADDER_PROTOCOLS ?= ladder-1 ladder-2 ladder-3 ladder-full-1 ladder-full-2 ladder-full-3 ladder-4 ladder-5
+LADDER_RESULTS ?= leaderboard/pending
+ladder: $(STAMP)
+	for p in $(LADDER_PROTOCOLS); do for m in $(LADDER_MODELS); do \
+	  case "$$m:$$p" in lr:ladder-1|lr:ladder-full-1|fnn*:*|st:*|fm-ft*:*) ;; *) continue;; esac; \
+	  $(VENV)/bin/dynfm bench run --model $$m --protocol $$p --results-dir $(LADDER_RESULTS) --threads 1 --workers 1 --no-progress || exit 1; \
+	done; done
+
 PUBLISH_WORKERS ?= 2
 publish: $(STAMP)
 	for p in quick-steps ip02-fewshot-steps; do for m in $(STEP_MODELS); do \

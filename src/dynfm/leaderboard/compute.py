@@ -290,6 +290,7 @@ def ladder_plot(lad: Ladder, ds: str, path: Path, colors: Mapping[str, str]) -> 
     """MSE against fit CPU-seconds, log–log: a line per model, pretrained ones again with their
     pretraining cost added (dashed), the frontier (fine-tuning cost) as a grey step line."""
     from dynfm.leaderboard import plots as plots_mod  # matplotlib: only where a plot is drawn
+    from dynfm.plots import styles
 
     plt = plots_mod.plt
     fig, ax = plt.subplots(figsize=(8.0, 4.6))
@@ -301,22 +302,24 @@ def ladder_plot(lad: Ladder, ds: str, path: Path, colors: Mapping[str, str]) -> 
         ax.step(xs, ys, where="post", color="#bbbbbb", lw=5, alpha=0.6, zorder=1, label="frontier")
     for m in plots_mod._order(per_model):
         rungs = per_model[m]
-        col = colors.get(m, plots_mod.color(m))
+        st = styles.style(m, colors)
         x, y = [r.cpu_s for r in rungs], [r.mse for r in rungs]
-        ax.plot(x, y, "o-", color=col, lw=1.8, ms=5, zorder=3, label=m)
-        for r in rungs:
+        ax.plot(x, y, **{**st.marker_kw(6.0), "ls": st.ls, "lw": 1.6}, zorder=3, label=m)
+        trained_by_steps = any(r.steps for r in rungs) and m not in ("fnn", "fnn-paper")
+        for r in rungs if trained_by_steps else rungs[-1:]:  # steps on the transformers; fnn's last rung only
             ax.annotate(f"{r.steps:,.0f}" if r.steps is not None else f"r{r.rung}", (r.cpu_s, r.mse),
-                        textcoords="offset points", xytext=(4, 4), fontsize=6.5, color=col)
+                        textcoords="offset points", xytext=(5, 3), fontsize=7, color=st.color)
         pre = pretraining_cpu_seconds(m)
         if pre is not None:
-            ax.plot([v + pre for v in x], y, "s--", color=col, lw=1.0, ms=3.5, alpha=0.7, zorder=2,
-                    label=f"{m} + pretraining")
+            ax.plot([v + pre for v in x], y, **{**st.marker_kw(4.5), "mfc": "white", "mec": st.color, "ls": ":",
+                                                "lw": 1.2}, alpha=0.8, zorder=2,
+                    label=f"{m} + pretraining ({_secs(pre)} CPU-s)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("fit CPU-seconds (median over repeats; training + validation; one thread)")
     ax.set_ylabel("test MSE (median over repeats)")
-    ax.set_title(f"{ds} at {tables.pct(lad.fraction)}: MSE against compute (ladder {lad.name}; labels: steps)",
-                 fontsize=9.5)
+    ax.set_title(f"{ds} at {tables.pct(lad.fraction)}: test MSE against fit CPU-seconds (budget ladder "
+                 f"'{lad.name}'; labels: optimizer steps)", fontsize=9.5)
     ax.grid(True, which="both", alpha=0.25)
     plots_mod._legend(ax)
     return plots_mod._save(fig, path)

@@ -205,6 +205,7 @@ def render(entries: list[Entry], standings: list[Standing], records: list[dict[s
         headline_table(entries, standings, proto),
         "",
         *budget_bound_line(records, proto),
+        *equal_compute_lines(records, protocols),
         *claims_tables(entries, proto, stand_ins),
     ]
     for other in EARLIER_CLAIMS.get(proto, ()):  # the first recipe's verdicts stay beside the second's
@@ -237,6 +238,22 @@ def budget_bound_line(records: list[dict[str, Any]], proto: str) -> list[str]:
         f"budget ended): {parts}. Where each curve ends, and what it costs: the board's compute-axis sections.",
         "",
     ]
+
+
+def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[str]:
+    """The paper's question per unit of compute: each ladder's equal-compute table (`compute.claims_rows`)."""
+    out: list[str] = []
+    for lad in compute.collect(records, protocols):
+        header, rows = compute.claims_rows(lad)
+        out += [
+            f"At equal compute (budget ladder `{lad.name}`, {pct(lad.fraction)} of the training data; fit CPU-seconds "
+            "of one thread, training and validation, pretraining not counted — the board's compute-axis section "
+            "adds it, and lists the rungs not run yet):",
+            "",
+            md_table(header, rows),
+            "",
+        ]
+    return out
 
 
 def update_readme(path: str | Path, block: str) -> bool:
