@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import textwrap
 from pathlib import Path
 
@@ -69,6 +70,8 @@ FAST = {
 @pytest.mark.parametrize("name", list(models.BUILTINS))
 def test_every_builtin_runs_through_the_predictor_interface(name: str, small, tiny_ckpt: Path) -> None:
     train, val, test = small
+    if name.startswith("chronos-2"):
+        pytest.skip("needs weights: tests/test_models_chronos2.py runs it on the library's own test model")
     kw = dict(FAST[name])
     if name.startswith("fm-"):
         kw["checkpoint"] = str(tiny_ckpt)
@@ -166,6 +169,14 @@ def test_baseline_configs_build_their_model(name: str, tiny_ckpt: Path, monkeypa
     monkeypatch.setenv("DYNFM_FM_PRE_R1", str(tiny_ckpt))
     monkeypatch.setenv("DYNFM_FM_PRE_CONTROL", str(tiny_ckpt))
     monkeypatch.setenv("DYNFM_FM_PRE_MECH", str(tiny_ckpt))
+    if name.startswith("chronos-2"):  # the library's own tiny test model stands in for the weights
+        from test_models_chronos2 import DUMMY
+
+        pytest.importorskip("chronos", reason="chronos-forecasting not installed: pip install -e '.[chronos]'")
+        dummy = Path(os.environ.get("DYNFM_MIRROR", "")) / DUMMY
+        if not (dummy / "config.json").is_file():
+            pytest.skip(f"Chronos-2's test model is not in the mirror ({dummy})")
+        monkeypatch.setenv("DYNFM_CHRONOS2", str(dummy))
     model = models.from_config(folder / "config.yaml")
     assert model.name == name
 

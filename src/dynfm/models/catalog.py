@@ -43,6 +43,9 @@ BUILTINS: dict[str, tuple[str, str]] = {
     "n4sid": ("dynfm.models.n4sid", "N4SID"),
     "sindy-c": ("dynfm.models.sindy_c", "SINDyC"),
     "gru": ("dynfm.models.gru", "GRUEncoderDecoder"),
+    # pretrained forecasters that take known future covariates (extra [chronos]; weights: $DYNFM_CHRONOS2)
+    "chronos-2": ("dynfm.models.chronos2", "Chronos2"),
+    "chronos-2-ft": ("dynfm.models.chronos2", "Chronos2Finetuned"),
 }
 # name -> the name it had before a rename. A published protocol never changes its bytes, so the
 # protocols written before 2026-12-15 keep the first recipe's budgets under "fm-ft"; a renamed
