@@ -54,6 +54,7 @@ class Rung:
     flops: float | None
     bound: int  # fits whose best validation step lay in the schedule's last 10 %
     bound_known: int  # fits that say whether they were budget-bound
+    val: float | None = None  # median best validation loss (the model's own validation metric)
 
 
 @dataclass
@@ -103,6 +104,7 @@ def collect(records: Iterable[dict[str, Any]], protocols: Mapping[str, Protocol]
                 flops=_median(c.get("fit_flops") for c in costs),
                 bound=sum(bool(b) for b in known),
                 bound_known=len(known),
+                val=_median(f.get("best_val") for f in fits),
             )
         )
     for p in protocols.values():  # a rung no record reached yet is still a rung of its ladder
@@ -219,18 +221,31 @@ def within_table(lad: Ladder, ds: str) -> tuple[list[str], list[list[str]]]:
 
 def rung_table(lad: Ladder, ds: str) -> tuple[list[str], list[list[str]]]:
     """Per model and rung: runs, median MSE, fit CPU-seconds, steps, examples, FLOPs, budget-bound."""
-    header = ["model", "rung", "runs", "median MSE", "fit CPU-s", "steps", "examples", "fit FLOPs", "budget-bound"]
+    header = ["model", "rung", "runs", "median MSE", "validation (Δ vs rung before)", "fit CPU-s", "steps",
+              "examples", "fit FLOPs", "budget-bound"]
     rows = []
     for m in _model_order(lad.curves[ds]):
+        prev: Rung | None = None
         for r in lad.curves[ds][m]:
             rows.append([
-                f"`{m}`", str(r.rung), str(r.n), tables.fmt(r.mse), _secs(r.cpu_s),
+                f"`{m}`", str(r.rung), str(r.n), tables.fmt(r.mse), _val_text(r, prev), _secs(r.cpu_s),
                 "—" if r.steps is None else f"{r.steps:,.0f}",
                 "—" if r.examples is None else f"{r.examples:,.0f}",
                 "—" if r.flops is None else f"{r.flops:.3g}",
                 f"{r.bound} of {r.bound_known}" if r.bound_known else "n/a",
             ])
+            prev = r
     return header, rows
+
+
+def _val_text(r: Rung, prev: Rung | None) -> str:
+    """The rung's median best validation loss and its change from the rung before: where a curve
+    flattens on validation windows is what may choose a budget (test windows never do)."""
+    if r.val is None:
+        return "—"
+    if prev is None or prev.val is None or prev.val <= 0:
+        return tables.fmt(r.val)
+    return f"{tables.fmt(r.val)} ({(r.val / prev.val - 1) * 100:+.0f} %)"
 
 
 def claims_rows(lad: Ladder) -> tuple[list[str], list[list[str]]]:
@@ -339,12 +354,15 @@ def render(
     files: list[Path] = []
     for lad in collect(records, protocols):
         title = _title(lad)
+        rung_names = {p.name for p in lad.protocols.values()}
+        hosts = sorted({str(r.get("host")) for r in records if r.get("protocol") in rung_names})
         intro = (
             f"Rungs: {_rungs_line(lad)}. Each point is a model's median over its repeats at one rung: the test MSE "
             "against the fit's CPU-seconds (process CPU time of `fit`, training and validation, one torch thread). "
             "Pretrained models are listed twice: fine-tuning alone, and with the CPU-seconds of the pretraining "
             "behind their weights (from the checkpoint's own record). A fit is budget-bound when its best "
-            "validation step lies in the last 10 % of its schedule."
+            "validation step lies in the last 10 % of its schedule. CPU-seconds compare only within one kind of "
+            f"CPU: these records were made on {', '.join(hosts)}."
         )
         md += [f"## {title}", "", intro, ""]
         sec = html_mod.Section(title=title, intro=intro)
