@@ -55,6 +55,8 @@ class Rung:
     bound: int  # fits whose best validation step lay in the schedule's last 10 %
     bound_known: int  # fits that say whether they were budget-bound
     val: float | None = None  # median best validation loss (the model's own validation metric)
+    train_cpu_s: float | None = None  # median fit_train_cpu_s (training alone)
+    val_cpu_s: float | None = None  # median fit_val_cpu_s (validation passes: a fixed number a schedule)
 
 
 @dataclass
@@ -105,6 +107,8 @@ def collect(records: Iterable[dict[str, Any]], protocols: Mapping[str, Protocol]
                 bound=sum(bool(b) for b in known),
                 bound_known=len(known),
                 val=_median(f.get("best_val") for f in fits),
+                train_cpu_s=_median(c.get("fit_train_cpu_s") for c in costs),
+                val_cpu_s=_median(c.get("fit_val_cpu_s") for c in costs),
             )
         )
     for p in protocols.values():  # a rung no record reached yet is still a rung of its ladder
@@ -279,8 +283,10 @@ def shipped_rungs(name: str) -> dict[int, Protocol]:
 
 def missing_rungs(lad: Ladder) -> tuple[list[str], list[list[str]]]:
     """Per model with a budget in the ladder, the rungs (shipped or recorded) it has no validated
-    records of — what is left to run — with an estimate of their cost: the model's measured fit
-    CPU-seconds per optimizer step on its recorded rungs times the steps the rung plans."""
+    records of — what is left to run — with an estimate of their cost from its recorded rungs: the
+    training CPU-seconds per optimizer step times the steps the rung plans, plus the validation
+    CPU-seconds of a fit (a rung validates a fixed number of times a schedule); the whole fit's
+    CPU-seconds per step where the records do not split them."""
     rungs = {**shipped_rungs(lad.name), **lad.protocols}
     models = sorted({m for p in rungs.values() for m in p.budgets if m != "*"})
     datasets = sorted({d.key for p in rungs.values() for d in p.datasets})
@@ -288,14 +294,17 @@ def missing_rungs(lad: Ladder) -> tuple[list[str], list[list[str]]]:
     rows = []
     for m in models:
         done = [r for ds in lad.curves for r in lad.curves[ds].get(m, [])]
-        per_step = _median(r.cpu_s / r.steps for r in done if r.steps)
+        split = [r for r in done if r.steps and r.train_cpu_s is not None and r.val_cpu_s is not None]
+        per_step = _median(r.train_cpu_s / r.steps for r in split) if split else _median(
+            r.cpu_s / r.steps for r in done if r.steps)
+        val_fit = _median(r.val_cpu_s for r in split) if split else 0.0
         for k, p in sorted(rungs.items()):
             lacking = [ds for ds in datasets if not any(r.rung == k for r in lad.curves.get(ds, {}).get(m, []))]
             if not lacking:
                 continue
             runs = len(lacking) * p.repeats
             steps = p.budgets.get(m, {}).get("steps")
-            est = "—" if per_step is None or not steps else f"{per_step * steps * runs / 3600:.1f}"
+            est = "—" if per_step is None or not steps else f"{(per_step * steps + (val_fit or 0.0)) * runs / 3600:.1f}"
             rows.append([f"`{m}`", str(k), f"`{p.name}`", "all" if len(lacking) == len(datasets) else
                          ", ".join(lacking), str(runs), est])
     return header, rows
@@ -367,14 +376,15 @@ def render(
         md += [f"## {title}", "", intro, ""]
         sec = html_mod.Section(title=title, intro=intro)
         ch, cr = claims_rows(lad)
-        md += ["**At equal compute** (best median MSE within each budget of fit CPU-seconds; crossings of "
+        md += ["**At equal compute** (best median MSE within each budget of fit CPU-seconds — the best rung the "
+               "budget affords, a frontier read off the test scores, not a model selection; crossings of "
                f"`{BASELINE}`'s best MSE):", "", tables.md_table(ch, cr), ""]
         sec.tables.append(("At equal compute", html_mod.Table(ch, cr)))
         mh, mr = missing_rungs(lad)
         if mr:
-            md += ["**Not run yet** (the estimate: the model's measured fit CPU-seconds per step on its recorded "
-                   "rungs × the rung's steps × its runs; `dynfm bench plan --protocol P` prices a rung before any "
-                   "run):", "", tables.md_table(mh, mr), ""]
+            md += ["**Not run yet** (the estimate, from the model's recorded rungs: training CPU-seconds per step × "
+                   "the rung's steps, plus a fit's validation CPU-seconds, × its runs; `dynfm bench plan --protocol P` "
+                   "prices a rung before any run):", "", tables.md_table(mh, mr), ""]
             sec.tables.append(("Not run yet", html_mod.Table(mh, mr)))
         for ds in sorted(lad.curves):
             md += [f"### {ds}", ""]
@@ -402,7 +412,7 @@ def budget_bound_counts(records: Iterable[dict[str, Any]], protocol: str) -> dic
 
     out: dict[str, list[int]] = {}
     for rec in records:
-        if rec.get("protocol") != protocol or rec.get("status") != "ok" or float(rec["fraction"]) == 0:
+        if rec.get("protocol") != protocol or rec.get("status") != "ok" or float(rec.get("fraction", 0)) == 0:
             continue
         cost, fit = rec.get("cost") or {}, rec.get("fit")
         bound = cost.get("budget_bound")

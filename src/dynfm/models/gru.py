@@ -62,6 +62,9 @@ class GRUEncoderDecoder(BuiltinModel):
 
     name = "gru"
     kind = "from-scratch"
+    # its step budget, stated as the transformers state theirs (a protocol without a `gru` entry,
+    # published before it existed, runs these: optimizer steps, never epochs or the clock)
+    train_defaults: dict[str, Any] = {"steps": 1000, "epochs": None, "batch_size": 64}
 
     @classmethod
     def planned_fit_steps(cls, n_train: int, budget: dict[str, Any], *, traj_len: int | None = None) -> int | None:
@@ -96,7 +99,7 @@ class GRUEncoderDecoder(BuiltinModel):
 
         return step
 
-    DEFAULT_STEPS = 1500
+    DEFAULT_STEPS = 1000
 
     def __init__(
         self,

@@ -77,6 +77,8 @@ STYLES: dict[str, Style] = {
     "n4sid": Style("#000075", "*"),
     "gbm-narx": Style("#808000", "d"),
     "sindy-c": Style("#e5a50a", ">"),
+    "chronos-2": Style("#f58231", "h", filled=False),  # the pretrained forecaster: zero-shot hollow, fine-tuned filled
+    "chronos-2-ft": Style("#469990", "h"),
     "persistence": Style("#4d4d4d", "", ls="-.", reference=True),
     "parrot": Style("#b07aa1", "", ls=(0, (1, 1.5)), reference=True),
     "oracle": Style("#7f7f7f", "", ls=(0, (1, 2)), reference=True),
