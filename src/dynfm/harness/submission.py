@@ -93,8 +93,8 @@ def portable_code(code: str) -> str:
     """``code`` as a submission records it: a file path relative to the repository that holds it
     (``models/mine.py:Mine``), else the file's name (``mine.py:Mine``); URLs, modules and words stay.
 
-    A results folder is shared and published; the absolute path of the machine that ran it
-    (``/home/me/work/mine.py``) tells a reader nothing and exposes that machine's layout."""
+    A results folder is shared and published; an absolute path of the machine that ran it tells a
+    reader nothing and exposes that machine's layout."""
     if "://" in code:
         return code
     target, sep, attr = code.rpartition(":")
