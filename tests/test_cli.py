@@ -7,9 +7,21 @@ import pytest
 from dynfm.cli import main
 
 COMMANDS = [
-    "datasets list", "datasets get", "datasets build", "datasets verify", "datasets info", "datasets export",
-    "datasets import", "train pretrain", "train finetune", "bench run", "leaderboard validate",
-    "leaderboard build", "plot mse-range", "plot trajectory", "plot vector-field",
+    "datasets list",
+    "datasets get",
+    "datasets build",
+    "datasets verify",
+    "datasets info",
+    "datasets export",
+    "datasets import",
+    "train pretrain",
+    "train finetune",
+    "bench run",
+    "leaderboard validate",
+    "leaderboard build",
+    "plot mse-range",
+    "plot trajectory",
+    "plot vector-field",
 ]
 
 
@@ -56,3 +68,18 @@ def test_group_help_names_only_subcommands_that_exist(capsys: pytest.CaptureFixt
         main(["datasets", "--help"])
     first = capsys.readouterr().out.split("positional arguments")[0]  # the description line
     assert "fetch" not in first and "inspect" not in first and "import" in first
+
+
+def test_list_options_take_spaces_or_commas(capsys: pytest.CaptureFixture) -> None:
+    from dynfm.cli import build_parser
+
+    parser = build_parser()
+    run = ["bench", "run", "--model", "lr"]
+    spaced = parser.parse_args([*run, "--datasets", "a@v1", "b@v1", "--fractions", "0.02", "1"])
+    commas = parser.parse_args([*run, "--datasets", "a@v1,b@v1", "--fractions", "0.02,1"])
+    assert spaced.datasets == commas.datasets == ["a@v1", "b@v1"]
+    assert spaced.fractions == commas.fractions == [0.02, 1.0]
+    assert parser.parse_args(["bench", "plan", "--model", "lr,fnn"]).model == ["lr", "fnn"]
+    with pytest.raises(SystemExit):
+        parser.parse_args([*run, "--fractions", "0.02,half"])
+    assert "--fractions: 'half' is not a float" in capsys.readouterr().err

@@ -51,6 +51,26 @@ class _CatalogHelp(argparse.RawDescriptionHelpFormatter):
         super().add_text(text)
 
 
+class _Items(argparse.Action):
+    """A list option that takes ``a b`` and ``a,b`` alike (a comma list is what people type), each
+    item converted by ``convert`` with the item named in the error."""
+
+    def __init__(self, *args, convert=str, **kwargs) -> None:
+        self.convert = convert
+        super().__init__(*args, nargs="+", **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        items = []
+        for item in (i.strip() for v in values for i in v.split(",")):
+            if not item:
+                continue
+            try:
+                items.append(self.convert(item))
+            except ValueError:
+                parser.error(f"{option_string}: {item!r} is not a {self.convert.__name__}")
+        setattr(namespace, self.dest, items)
+
+
 def _parse_bool(v: str) -> bool:
     low = v.strip().lower()
     if low in ("true", "yes", "1"):
@@ -165,7 +185,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     pl.add_argument("--protocol", default="paper", help=f"{protos} | path/to/protocol.yaml (default paper)")
     pl.add_argument(
-        "--model", nargs="+", default=["all"], help=f"built-in models: {', '.join(BUILTINS)} (default: all)"
+        "--model", action=_Items, default=["all"], help=f"built-in models: {', '.join(BUILTINS)} (default: all)"
     )
     pl.add_argument("--device", default="cpu", help="where to time the training steps, e.g. cuda")
     pl.add_argument("--no-timing", action="store_true", help="count only; do not time training steps")
@@ -184,11 +204,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "or 'all' built-ins (those whose optional library and weights are here)",
     )
     p.add_argument("--protocol", default="smoke", help=f"{protos} | path/to/protocol.yaml (default smoke)")
-    p.add_argument("--datasets", nargs="+", metavar="ID", help="only these datasets of the protocol")
+    p.add_argument(
+        "--datasets", action=_Items, metavar="ID", help="only these datasets of the protocol (spaces or commas)"
+    )
     p.add_argument(
         "--fractions",
-        nargs="+",
-        type=float,
+        action=_Items,
+        convert=float,
         metavar="F",
         help="only these training fractions (e.g. 0.02; 0 = the zero-shot cells); a later run fills in the rest",
     )
