@@ -70,7 +70,11 @@ def test_frontier_best_within_and_crossing(ladder) -> None:
     assert compute.best_within(per["fm-ft"], 100.0) is not None and compute.best_within(per["fm-ft"], 49.0) is None
     assert compute.best_within(per["fm-ft"], 1000.0).rung == 3
     # fnn's best is 1.0 (rung 2); fm-ft reaches it at rung 3, 800 CPU-s
-    assert compute.crossing(per, "fm-ft").startswith("800 CPU-s (rung 3, 1,600 steps")
+    msg = compute.crossing(per, "fm-ft")
+    assert msg.startswith("800 CPU-s (rung 3, 1,600 steps")
+    # the pretraining behind fm-ft's released weights is added, and fnn's own cost is beside it
+    pre = compute.pretraining_cpu_seconds("fm-ft")
+    assert pre and f"; {800 + pre:,.0f} with its pretraining; `fnn`'s best took 20" in msg
     assert compute.crossing(per, "fm-ft-mech") == "not measured (no records)"
 
 

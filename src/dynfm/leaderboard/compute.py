@@ -34,7 +34,8 @@ from dynfm.leaderboard import html as html_mod
 from dynfm.leaderboard import tables
 from dynfm.models import catalog
 
-BUDGETS = (10.0, 100.0, 1_000.0, 10_000.0)  # CPU-seconds of the "best MSE within" table
+BUDGETS = (10.0, 100.0, 1_000.0, 10_000.0, 100_000.0)  # CPU-seconds of the "best MSE within" tables;
+# the last is there for the pretrained models with their pretraining added (15,000–20,000 CPU-s)
 # the crossing claims: these fine-tuned transformers against this baseline's best MSE
 CHALLENGERS = ("fm-ft", "fm-ft-mech")
 BASELINE = "fnn"
@@ -183,8 +184,10 @@ def frontier(per_model: Mapping[str, list[Rung]]) -> list[Rung]:
 def crossing(
     per_model: Mapping[str, list[Rung]], challenger: str, baseline: str = BASELINE, lad: Ladder | None = None
 ) -> str:
-    """At how many fit CPU-seconds ``challenger``'s curve first reaches ``baseline``'s best median MSE
-    (with ``lad``, † marks CPU-seconds measured on another CPU than most of the ladder's)."""
+    """At how many fit CPU-seconds ``challenger``'s curve first reaches ``baseline``'s best median MSE,
+    with the pretraining behind its weights added and what the baseline's best cost beside it: the
+    per-unit-of-compute answer either way (with ``lad``, † marks CPU-seconds measured on another CPU
+    than most of the ladder's)."""
     base, chal = per_model.get(baseline), per_model.get(challenger)
     if not base or not chal:
         return "not measured (no records)"
@@ -195,8 +198,11 @@ def crossing(
         return (f"not within the ladder (top rung {_steps(top)}, MSE {tables.fmt(top.mse)} "
                 f"> {tables.fmt(target.mse)})")
     mark = lad.mark(hit) if lad is not None else ""
+    pre = pretraining_cpu_seconds(challenger)
+    total = "" if pre is None else f"; {_secs(hit.cpu_s + pre)}{mark} with its pretraining"
+    base_mark = lad.mark(target) if lad is not None else ""
     return (f"{_secs(hit.cpu_s)}{mark} CPU-s (rung {hit.rung}, {_steps(hit)}: MSE {tables.fmt(hit.mse)} "
-            f"≤ {tables.fmt(target.mse)})")
+            f"≤ {tables.fmt(target.mse)}{total}; `{baseline}`'s best took {_secs(target.cpu_s)}{base_mark})")
 
 
 def _steps(r: Rung) -> str:

@@ -247,8 +247,9 @@ def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[
         header, rows = compute.claims_rows(lad)
         out += [
             f"At equal compute (budget ladder `{lad.name}`, {pct(lad.fraction)} of the training data; fit CPU-seconds "
-            "of one thread, training and validation, pretraining not counted — the board's compute-axis section "
-            "adds it, and lists the rungs not run yet):",
+            "of one thread, training and validation; the budgets count fine-tuning only, a crossing adds the "
+            "pretraining behind the weights, and the board's compute-axis section draws both and lists the rungs "
+            "not run yet):",
             "",
             md_table(header, rows),
             "",
