@@ -7,21 +7,9 @@ import pytest
 from dynfm.cli import main
 
 COMMANDS = [
-    "datasets list",
-    "datasets get",
-    "datasets build",
-    "datasets verify",
-    "datasets info",
-    "datasets export",
-    "datasets import",
-    "train pretrain",
-    "train finetune",
-    "bench run",
-    "leaderboard validate",
-    "leaderboard build",
-    "plot mse-range",
-    "plot trajectory",
-    "plot vector-field",
+    "datasets list", "datasets get", "datasets build", "datasets verify", "datasets info", "datasets export",
+    "datasets import", "train pretrain", "train finetune", "bench run", "leaderboard validate",
+    "leaderboard build", "plot mse-range", "plot trajectory", "plot vector-field",
 ]
 
 
