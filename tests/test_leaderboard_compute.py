@@ -143,3 +143,35 @@ def test_budget_bound_counts_read_old_records_from_their_fit() -> None:
         {"model": "lr", "protocol": "p", "status": "ok", "fraction": 0.02},
     ]
     assert compute.budget_bound_counts(recs, "p") == {"st": (1, 2)}
+
+
+def test_at_convergence_each_model_is_read_at_the_rung_its_validation_chose(ladder) -> None:
+    """The answer at convergence reads no test window to choose: fnn's best test MSE is at rung 2, but
+    its validation keeps falling to rung 3, so rung 3 (test 1.2) is what fm-ft is set against."""
+    from dynfm.leaderboard.tables import fmt
+
+    recs, protos = ladder
+    val = {("fnn", "lad-1"): 0.5, ("fnn", "lad-2"): 0.3, ("fnn", "lad-3"): 0.2,
+           ("fm-ft", "lad-1"): 0.9, ("fm-ft", "lad-2"): 0.5, ("fm-ft", "lad-3"): 0.25}
+    for r in recs:
+        r["fit"] = {**r["fit"], "best_val": val[(r["model"], r["protocol"])]}
+    (lad,) = compute.collect(recs, protos)
+    header, rows, count = compute.converged_rows(lad)
+    row = dict(zip(header, rows[0], strict=True))
+    assert row["`fnn`"] == f"{fmt(1.2)} (r3; the ladder's top rung, validation -33 % from r2)"
+    assert row["`fm-ft`"] == f"{fmt(0.91)} (r3; the ladder's top rung, validation -50 % from r2)"
+    assert row["`fm-ft-mech`"] == "not run"
+    assert row["below `fnn`"] == f"`fm-ft` ({fmt(0.91)} < {fmt(1.2)})" and count == (1, 1)
+    assert "below `fnn` on 1 of 1 datasets" in compute.converged_lines(lad)[0]
+    p4 = _proto(4, 6400)  # a rung above, not run yet: rung 3 is then only the top rung run
+    (lad,) = compute.collect(recs, {**protos, p4.name: p4})
+    assert compute.converged_rows(lad)[1][0][2] == f"{fmt(0.91)} (r3; top rung run, validation -50 % from r2)"
+
+    for r in recs:  # fnn's validation rises after rung 2: rung 2 is chosen; fm-ft's rises too, and is above it
+        if r["protocol"] == "lad-3":
+            r["fit"]["best_val"] = 0.6 if r["model"] == "fm-ft" else 0.4
+    (lad,) = compute.collect(recs, protos)
+    header, rows, count = compute.converged_rows(lad)
+    row = dict(zip(header, rows[0], strict=True))
+    assert row["`fnn`"] == f"{fmt(1.0)} (r2)" and row["`fm-ft`"] == f"{fmt(1.5)} (r2)"
+    assert row["below `fnn`"] == "neither" and count == (0, 1)

@@ -8,10 +8,12 @@ ordinary protocol whose records carry their cost (``cost.fit_cpu_s``, examples, 
 * a log–log plot of the median test MSE against the median fit CPU-seconds, one line per model
   through its rungs, the frontier (the lowest MSE reached within each CPU budget) marked, and the
   pretrained models drawn twice: fine-tuning alone, and with their pretraining CPU-seconds added;
-* the table "best MSE within 10 / 100 / 1,000 / 10,000 CPU-seconds" per model;
+* the table "best MSE within 10 / 100 / 1,000 / 10,000 / 100,000 CPU-seconds" per model;
 * the budget-bound fits per model and rung;
 * the equal-compute claims: which model is best at each budget, and the CPU-seconds at which the
-  fine-tuned transformers reach ``fnn``'s best MSE — or "not within the ladder".
+  fine-tuned transformers reach ``fnn``'s best MSE — or "not within the ladder";
+* the answer at convergence with nothing read off test windows: each model at the rung of its
+  lowest validation loss, and whether a fine-tuned transformer is below ``fnn`` there.
 
 Everything is computed from the validated records; nothing here is typed in by hand.
 """
@@ -299,6 +301,73 @@ def claims_rows(lad: Ladder) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
+def chosen_rung(rungs: list[Rung]) -> Rung | None:
+    """The rung a user would pick without test windows: the lowest median best-validation loss
+    (ties to the cheaper rung); a model without a validation loss (closed form) has one rung."""
+    with_val = [r for r in rungs if r.val is not None]
+    if with_val:
+        return min(with_val, key=lambda r: (r.val, r.rung))
+    return rungs[-1] if rungs else None
+
+
+def _chosen_cell(lad: Ladder, rungs: list[Rung] | None) -> str:
+    """A model's test MSE at its validation-chosen rung; where that is the top rung it ran, how much
+    validation still fell there — so a reader sees whether the curve had ended."""
+    r = chosen_rung(rungs or [])
+    if r is None:
+        return "not run"
+    text = f"{tables.fmt(r.mse)} (r{r.rung}{lad.mark(r)}"
+    prev = rungs[-2] if len(rungs) > 1 else None
+    if r is rungs[-1] and prev is not None and r.val is not None and prev.val:
+        where = "the ladder's top rung" if r.rung >= max(lad.protocols, default=r.rung) else "top rung run"
+        text += f"; {where}, validation {(r.val / prev.val - 1) * 100:+.0f} % from r{prev.rung}"
+    return text + ")"
+
+
+CONVERGED = (BASELINE, *CHALLENGERS, "st")  # the columns of the validation-chosen table
+
+
+def converged_rows(lad: Ladder) -> tuple[list[str], list[list[str]], tuple[int, int]]:
+    """Per dataset, each model's test MSE at the rung of its lowest validation loss — the answer "at
+    convergence" with no choice read off test windows (unlike the best-within tables, a frontier) —
+    the lowest of every model so chosen, and which fine-tuned transformers are below ``fnn`` there.
+    Also (datasets where one is below, datasets where all three were measured)."""
+    header = ["dataset", *[f"`{m}`" for m in CONVERGED], "lowest (every model, its chosen rung)",
+              f"below `{BASELINE}`"]
+    rows, wins, measured = [], 0, 0
+    for ds in sorted(lad.curves):
+        per_model = lad.curves[ds]
+        chosen = {m: r for m, rs in per_model.items() if (r := chosen_rung(rs)) is not None}
+        low = min(chosen.items(), key=lambda t: (float(tables.fmt(t[1].mse)), t[0]), default=None)
+        base = chosen.get(BASELINE)
+        if base is None or not any(c in chosen for c in CHALLENGERS):
+            verdict = "not measured"
+        else:
+            measured += 1
+            below = [f"`{c}` ({tables.fmt(chosen[c].mse)} < {tables.fmt(base.mse)})" for c in CHALLENGERS
+                     if c in chosen and chosen[c].mse < base.mse]
+            wins += bool(below)
+            verdict = ", ".join(below) or "neither"
+        rows.append([f"`{ds}`", *[_chosen_cell(lad, per_model.get(m)) for m in CONVERGED],
+                     "—" if low is None else f"`{low[0]}` {tables.fmt(low[1].mse)}", verdict])
+    return header, rows, (wins, measured)
+
+
+def converged_lines(lad: Ladder) -> list[str]:
+    """The validation-chosen table with its lead-in and its count, as Markdown lines (board and README)."""
+    header, rows, (wins, measured) = converged_rows(lad)
+    count = (f"a fine-tuned pretrained transformer is below `{BASELINE}` on {wins} of {measured} datasets"
+             if measured else f"no dataset has records of both `{BASELINE}` and a fine-tuned transformer yet")
+    return [
+        f"**At convergence, chosen on validation** (each model at the rung of its lowest median validation loss; "
+        f"test MSE, median over repeats; a curve whose lowest validation is at the last rung it ran says how much "
+        f"validation still fell there): {count}.",
+        "",
+        tables.md_table(header, rows),
+        "",
+    ]
+
+
 def shipped_rungs(name: str) -> dict[int, Protocol]:
     """The rungs of ladder ``name`` among the protocols that ship with dynfm (``benchmark/``)."""
     out = {}
@@ -414,6 +483,9 @@ def render(
                "budget affords, a frontier read off the test scores, not a model selection; crossings of "
                f"`{BASELINE}`'s best MSE):", "", tables.md_table(ch, cr), ""]
         sec.tables.append(("At equal compute", html_mod.Table(ch, cr)))
+        md += converged_lines(lad)
+        vh, vr, _ = converged_rows(lad)
+        sec.tables.append(("At convergence, chosen on validation", html_mod.Table(vh, vr)))
         mh, mr = missing_rungs(lad)
         if mr:
             md += ["**Not run yet** (the estimate, from the model's recorded rungs: training CPU-seconds per step × "

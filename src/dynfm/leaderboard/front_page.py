@@ -253,6 +253,7 @@ def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[
             "",
             md_table(header, rows),
             "",
+            *compute.converged_lines(lad),
         ]
     return out
 
