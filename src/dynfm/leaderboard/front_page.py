@@ -253,7 +253,8 @@ def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[
             "",
             md_table(header, rows),
             "",
-            *compute.converged_lines(lad),
+            # the answer at convergence, where a ladder has both sides of it (the board shows it always)
+            *(compute.converged_lines(lad) if compute.converged_rows(lad)[2][1] else []),
         ]
     return out
 
