@@ -158,14 +158,17 @@ def test_at_convergence_each_model_is_read_at_the_rung_its_validation_chose(ladd
     (lad,) = compute.collect(recs, protos)
     header, rows, count = compute.converged_rows(lad)
     row = dict(zip(header, rows[0], strict=True))
-    assert row["`fnn`"] == f"{fmt(1.2)} (r3; the ladder's top rung, validation -33 % from r2)"
-    assert row["`fm-ft`"] == f"{fmt(0.91)} (r3; the ladder's top rung, validation -50 % from r2)"
+    assert row["`fnn`"] == f"{fmt(1.2)} (r3, 60 CPU-s; the ladder's top rung, validation -33 % from r2)"
+    assert row["`fm-ft`"] == f"{fmt(0.91)} (r3, 800 CPU-s; the ladder's top rung, validation -50 % from r2)"
     assert row["`fm-ft-mech`"] == "not run"
-    assert row["below `fnn`"] == f"`fm-ft` ({fmt(0.91)} < {fmt(1.2)})" and count == (1, 1)
+    pre = compute.pretraining_cpu_seconds("fm-ft")
+    verdict = f"`fm-ft`: {fmt(0.91)} < {fmt(1.2)}, at 800 CPU-s + {pre:,.0f} of pretraining against `fnn`'s 60"
+    assert row["below `fnn`"] == verdict and count == (1, 1)
     assert "below `fnn` on 1 of 1 datasets" in compute.converged_lines(lad)[0]
     p4 = _proto(4, 6400)  # a rung above, not run yet: rung 3 is then only the top rung run
     (lad,) = compute.collect(recs, {**protos, p4.name: p4})
-    assert compute.converged_rows(lad)[1][0][2] == f"{fmt(0.91)} (r3; top rung run, validation -50 % from r2)"
+    cell = compute.converged_rows(lad)[1][0][2]
+    assert cell == f"{fmt(0.91)} (r3, 800 CPU-s; top rung run, validation -50 % from r2)"
 
     for r in recs:  # fnn's validation rises after rung 2: rung 2 is chosen; fm-ft's rises too, and is above it
         if r["protocol"] == "lad-3":
@@ -173,5 +176,5 @@ def test_at_convergence_each_model_is_read_at_the_rung_its_validation_chose(ladd
     (lad,) = compute.collect(recs, protos)
     header, rows, count = compute.converged_rows(lad)
     row = dict(zip(header, rows[0], strict=True))
-    assert row["`fnn`"] == f"{fmt(1.0)} (r2)" and row["`fm-ft`"] == f"{fmt(1.5)} (r2)"
+    assert row["`fnn`"] == f"{fmt(1.0)} (r2, 20 CPU-s)" and row["`fm-ft`"] == f"{fmt(1.5)} (r2, 200 CPU-s)"
     assert row["below `fnn`"] == "neither" and count == (0, 1)

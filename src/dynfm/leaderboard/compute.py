@@ -316,7 +316,7 @@ def _chosen_cell(lad: Ladder, rungs: list[Rung] | None) -> str:
     r = chosen_rung(rungs or [])
     if r is None:
         return "not run"
-    text = f"{tables.fmt(r.mse)} (r{r.rung}{lad.mark(r)}"
+    text = f"{tables.fmt(r.mse)} (r{r.rung}, {_secs(r.cpu_s)}{lad.mark(r)} CPU-s"
     prev = rungs[-2] if len(rungs) > 1 else None
     if r is rungs[-1] and prev is not None and r.val is not None and prev.val:
         where = "the ladder's top rung" if r.rung >= max(lad.protocols, default=r.rung) else "top rung run"
@@ -344,13 +344,20 @@ def converged_rows(lad: Ladder) -> tuple[list[str], list[list[str]], tuple[int, 
             verdict = "not measured"
         else:
             measured += 1
-            below = [f"`{c}` ({tables.fmt(chosen[c].mse)} < {tables.fmt(base.mse)})" for c in CHALLENGERS
-                     if c in chosen and chosen[c].mse < base.mse]
+            below = [_below(lad, c, chosen[c], base) for c in CHALLENGERS if c in chosen and chosen[c].mse < base.mse]
             wins += bool(below)
             verdict = ", ".join(below) or "neither"
         rows.append([f"`{ds}`", *[_chosen_cell(lad, per_model.get(m)) for m in CONVERGED],
                      "—" if low is None else f"`{low[0]}` {tables.fmt(low[1].mse)}", verdict])
     return header, rows, (wins, measured)
+
+
+def _below(lad: Ladder, model: str, r: Rung, base: Rung) -> str:
+    """A verdict with its compute: the two MSEs, and what each fit cost (the pretraining beside it)."""
+    pre = pretraining_cpu_seconds(model)
+    cost = f"{_secs(r.cpu_s)}{lad.mark(r)} CPU-s" + ("" if pre is None else f" + {_secs(pre)} of pretraining")
+    return (f"`{model}`: {tables.fmt(r.mse)} < {tables.fmt(base.mse)}, at {cost} against "
+            f"`{BASELINE}`'s {_secs(base.cpu_s)}{lad.mark(base)}")
 
 
 def converged_lines(lad: Ladder) -> list[str]:
@@ -360,8 +367,8 @@ def converged_lines(lad: Ladder) -> list[str]:
              if measured else f"no dataset has records of both `{BASELINE}` and a fine-tuned transformer yet")
     return [
         f"**At convergence, chosen on validation** (each model at the rung of its lowest median validation loss; "
-        f"test MSE, median over repeats; a curve whose lowest validation is at the last rung it ran says how much "
-        f"validation still fell there): {count}.",
+        f"test MSE and fit CPU-seconds, medians over repeats; a curve whose lowest validation is at the last rung "
+        f"it ran says how much validation still fell there): {count}.",
         "",
         tables.md_table(header, rows),
         "",
