@@ -164,7 +164,7 @@ def test_at_convergence_each_model_is_read_at_the_rung_its_validation_chose(ladd
     pre = compute.pretraining_cpu_seconds("fm-ft")
     verdict = f"`fm-ft`: {fmt(0.91)} < {fmt(1.2)}, at 800 CPU-s + {pre:,.0f} of pretraining against `fnn`'s 60"
     assert row["below `fnn`"] == verdict and count == (1, 1)
-    assert "below `fnn` on 1 of 1 datasets" in compute.converged_lines(lad)[0]
+    assert "below `fnn` on 1 of 1 datasets" in compute.converged_lines(compute.converged_rows(lad))[0]
     p4 = _proto(4, 6400)  # a rung above, not run yet: rung 3 is then only the top rung run
     (lad,) = compute.collect(recs, {**protos, p4.name: p4})
     cell = compute.converged_rows(lad)[1][0][2]

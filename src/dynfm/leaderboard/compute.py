@@ -360,9 +360,9 @@ def _below(lad: Ladder, model: str, r: Rung, base: Rung) -> str:
             f"`{BASELINE}`'s {_secs(base.cpu_s)}{lad.mark(base)}")
 
 
-def converged_lines(lad: Ladder) -> list[str]:
-    """The validation-chosen table with its lead-in and its count, as Markdown lines (board and README)."""
-    header, rows, (wins, measured) = converged_rows(lad)
+def converged_lines(table: tuple[list[str], list[list[str]], tuple[int, int]]) -> list[str]:
+    """`converged_rows`' table with its lead-in and its count, as Markdown lines (board and README)."""
+    header, rows, (wins, measured) = table
     count = (f"a fine-tuned pretrained transformer is below `{BASELINE}` on {wins} of {measured} datasets"
              if measured else f"no dataset has records of both `{BASELINE}` and a fine-tuned transformer yet")
     return [
@@ -490,9 +490,9 @@ def render(
                "budget affords, a frontier read off the test scores, not a model selection; crossings of "
                f"`{BASELINE}`'s best MSE):", "", tables.md_table(ch, cr), ""]
         sec.tables.append(("At equal compute", html_mod.Table(ch, cr)))
-        md += converged_lines(lad)
-        vh, vr, _ = converged_rows(lad)
-        sec.tables.append(("At convergence, chosen on validation", html_mod.Table(vh, vr)))
+        converged = converged_rows(lad)
+        md += converged_lines(converged)
+        sec.tables.append(("At convergence, chosen on validation", html_mod.Table(*converged[:2])))
         mh, mr = missing_rungs(lad)
         if mr:
             md += ["**Not run yet** (the estimate, from the model's recorded rungs: training CPU-seconds per step × "

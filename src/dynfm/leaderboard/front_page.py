@@ -245,6 +245,7 @@ def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[
     out: list[str] = []
     for lad in compute.collect(records, protocols):
         header, rows = compute.claims_rows(lad)
+        converged = compute.converged_rows(lad)
         out += [
             f"At equal compute (budget ladder `{lad.name}`, {pct(lad.fraction)} of the training data; fit CPU-seconds "
             "of one thread, training and validation; the budgets count fine-tuning only, a crossing adds the "
@@ -254,7 +255,7 @@ def equal_compute_lines(records: list[dict[str, Any]], protocols: dict) -> list[
             md_table(header, rows),
             "",
             # the answer at convergence, where a ladder has both sides of it (the board shows it always)
-            *(compute.converged_lines(lad) if compute.converged_rows(lad)[2][1] else []),
+            *(compute.converged_lines(converged) if converged[2][1] else []),
         ]
     return out
 
